@@ -1,0 +1,328 @@
+//! Vector environments: N copies stepped together with autoreset (Gymnasium's `SyncVectorEnv`,
+//! with the work optionally spread over worker threads like `AsyncVectorEnv`).
+use crate::core::{Action, Env, Info, Obs};
+use crate::error::{EnvError, Result};
+use crate::kwargs::Kwargs;
+use crate::spaces::Space;
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::thread::JoinHandle;
+
+/// When a finished sub-environment is reset (Gymnasium 1.x `AutoresetMode`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum AutoresetMode {
+    /// The step after the last one resets the env and returns its first observation, with reward 0
+    /// and `terminated = truncated = false`; that step's action is ignored (Gymnasium's default).
+    #[default]
+    NextStep,
+    /// The last step resets at once: `obs` is the next episode's first observation and
+    /// `final_obs` holds the episode's last one.
+    SameStep,
+}
+
+/// The batched result of [`VectorEnv::step`].
+#[derive(Clone, Debug, Default)]
+pub struct VectorStep {
+    pub obs: Vec<Obs>,
+    pub rewards: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    pub infos: Vec<Info>,
+    /// `SameStep` mode: the last observation of each episode that ended at this step.
+    pub final_obs: Vec<Option<Obs>>,
+}
+
+struct SlotOut {
+    obs: Obs,
+    reward: f64,
+    terminated: bool,
+    truncated: bool,
+    info: Info,
+    final_obs: Option<Obs>,
+}
+
+struct Slot {
+    env: Box<dyn Env>,
+    pending_reset: bool,
+}
+
+impl Slot {
+    fn step(&mut self, action: &Action, mode: AutoresetMode) -> Result<SlotOut> {
+        if self.pending_reset {
+            self.pending_reset = false;
+            let (obs, info) = self.env.reset(None)?;
+            return Ok(SlotOut {
+                obs,
+                reward: 0.0,
+                terminated: false,
+                truncated: false,
+                info,
+                final_obs: None,
+            });
+        }
+        let s = self.env.step(action)?;
+        let mut out = SlotOut {
+            obs: s.obs,
+            reward: s.reward,
+            terminated: s.terminated,
+            truncated: s.truncated,
+            info: s.info,
+            final_obs: None,
+        };
+        if out.terminated || out.truncated {
+            match mode {
+                AutoresetMode::NextStep => self.pending_reset = true,
+                AutoresetMode::SameStep => {
+                    let (obs, _) = self.env.reset(None)?;
+                    out.final_obs = Some(std::mem::replace(&mut out.obs, obs));
+                }
+            }
+        }
+        Ok(out)
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
+        self.pending_reset = false;
+        self.env.reset(seed)
+    }
+}
+
+enum Cmd {
+    Reset(Vec<Option<u64>>),
+    Step(Vec<Action>),
+}
+enum Reply {
+    Reset(Result<Vec<(Obs, Info)>>),
+    Step(Result<Vec<SlotOut>>),
+}
+
+struct Worker {
+    tx: Sender<Cmd>,
+    rx: Receiver<Reply>,
+    n: usize,
+    handle: Option<JoinHandle<()>>,
+}
+
+enum Backend {
+    Local(Vec<Slot>),
+    Threads(Vec<Worker>),
+}
+
+/// `num_envs` copies of an environment stepped in lockstep.
+///
+/// With `workers > 1`, the copies are split into that many contiguous chunks, each stepped on its
+/// own thread; results come back in env order, so the outcome does not depend on `workers`.
+pub struct VectorEnv {
+    backend: Backend,
+    num_envs: usize,
+    mode: AutoresetMode,
+    obs_space: Space,
+    act_space: Space,
+}
+
+impl VectorEnv {
+    /// Wraps existing envs (all with the same spaces).
+    pub fn new(envs: Vec<Box<dyn Env>>, workers: usize, mode: AutoresetMode) -> Result<Self> {
+        let first = envs
+            .first()
+            .ok_or_else(|| EnvError::Invalid("a vector env needs at least one env".into()))?;
+        let (obs_space, act_space) = (
+            first.observation_space().clone(),
+            first.action_space().clone(),
+        );
+        if envs
+            .iter()
+            .any(|e| *e.observation_space() != obs_space || *e.action_space() != act_space)
+        {
+            return Err(EnvError::Invalid(
+                "all envs of a vector env must have the same spaces".into(),
+            ));
+        }
+        let num_envs = envs.len();
+        let workers = workers.clamp(1, num_envs);
+        let slots: Vec<Slot> = envs
+            .into_iter()
+            .map(|env| Slot {
+                env,
+                pending_reset: false,
+            })
+            .collect();
+        let backend = if workers == 1 {
+            Backend::Local(slots)
+        } else {
+            Backend::Threads(spawn(slots, workers, mode))
+        };
+        Ok(Self {
+            backend,
+            num_envs,
+            mode,
+            obs_space,
+            act_space,
+        })
+    }
+    /// `gym.make_vec(id, num_envs)`: `num_envs` copies made with the same keywords.
+    pub fn make(
+        id: &str,
+        kwargs: &Kwargs,
+        num_envs: usize,
+        workers: usize,
+        mode: AutoresetMode,
+    ) -> Result<Self> {
+        let envs = (0..num_envs)
+            .map(|_| crate::make_with(id, kwargs))
+            .collect::<Result<Vec<_>>>()?;
+        Self::new(envs, workers, mode)
+    }
+    pub fn num_envs(&self) -> usize {
+        self.num_envs
+    }
+    /// Observation space of one sub-environment.
+    pub fn single_observation_space(&self) -> &Space {
+        &self.obs_space
+    }
+    pub fn single_action_space(&self) -> &Space {
+        &self.act_space
+    }
+    /// Resets every copy; with `Some(seed)`, copy `i` is seeded `seed + i` (as Gymnasium does).
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<(Vec<Obs>, Vec<Info>)> {
+        let seeds: Vec<Option<u64>> = (0..self.num_envs)
+            .map(|i| seed.map(|s| s.wrapping_add(i as u64)))
+            .collect();
+        let pairs: Vec<(Obs, Info)> = match &mut self.backend {
+            Backend::Local(slots) => slots
+                .iter_mut()
+                .zip(&seeds)
+                .map(|(s, seed)| s.reset(*seed))
+                .collect::<Result<_>>()?,
+            Backend::Threads(workers) => {
+                let mut at = 0;
+                for w in workers.iter() {
+                    send(w, Cmd::Reset(seeds[at..at + w.n].to_vec()))?;
+                    at += w.n;
+                }
+                let mut out = Vec::with_capacity(self.num_envs);
+                for w in workers.iter() {
+                    match w.rx.recv() {
+                        Ok(Reply::Reset(r)) => out.extend(r?),
+                        _ => return Err(dead()),
+                    }
+                }
+                out
+            }
+        };
+        Ok(pairs.into_iter().unzip())
+    }
+    /// Steps every copy with its action (autoresetting finished ones per the mode).
+    pub fn step(&mut self, actions: &[Action]) -> Result<VectorStep> {
+        if actions.len() != self.num_envs {
+            return Err(EnvError::Invalid(format!(
+                "{} actions for {} envs",
+                actions.len(),
+                self.num_envs
+            )));
+        }
+        let mode = self.mode;
+        let outs: Vec<SlotOut> = match &mut self.backend {
+            Backend::Local(slots) => slots
+                .iter_mut()
+                .zip(actions)
+                .map(|(s, a)| s.step(a, mode))
+                .collect::<Result<_>>()?,
+            Backend::Threads(workers) => {
+                let mut at = 0;
+                for w in workers.iter() {
+                    send(w, Cmd::Step(actions[at..at + w.n].to_vec()))?;
+                    at += w.n;
+                }
+                let mut out = Vec::with_capacity(self.num_envs);
+                let mut first_err = None;
+                for w in workers.iter() {
+                    match w.rx.recv() {
+                        Ok(Reply::Step(Ok(r))) => out.extend(r),
+                        Ok(Reply::Step(Err(e))) => first_err = first_err.or(Some(e)),
+                        _ => return Err(dead()),
+                    }
+                }
+                if let Some(e) = first_err {
+                    return Err(e);
+                }
+                out
+            }
+        };
+        let mut v = VectorStep::default();
+        for o in outs {
+            v.obs.push(o.obs);
+            v.rewards.push(o.reward);
+            v.terminated.push(o.terminated);
+            v.truncated.push(o.truncated);
+            v.infos.push(o.info);
+            v.final_obs.push(o.final_obs);
+        }
+        Ok(v)
+    }
+}
+
+fn dead() -> EnvError {
+    EnvError::Invalid("a vector-env worker thread stopped unexpectedly".into())
+}
+
+fn send(w: &Worker, cmd: Cmd) -> Result<()> {
+    w.tx.send(cmd).map_err(|_| dead())
+}
+
+fn spawn(slots: Vec<Slot>, workers: usize, mode: AutoresetMode) -> Vec<Worker> {
+    let n = slots.len();
+    let mut it = slots.into_iter();
+    (0..workers)
+        .map(|k| {
+            let count = n / workers + usize::from(k < n % workers);
+            let mut chunk: Vec<Slot> = it.by_ref().take(count).collect();
+            let (tx, crx) = channel::<Cmd>();
+            let (ctx, rx) = channel::<Reply>();
+            let handle = std::thread::Builder::new()
+                .name(format!("vector-env-{k}"))
+                .spawn(move || {
+                    for cmd in crx {
+                        let reply = match cmd {
+                            Cmd::Reset(seeds) => Reply::Reset(
+                                chunk
+                                    .iter_mut()
+                                    .zip(seeds)
+                                    .map(|(s, seed)| s.reset(seed))
+                                    .collect(),
+                            ),
+                            Cmd::Step(actions) => Reply::Step(
+                                chunk
+                                    .iter_mut()
+                                    .zip(&actions)
+                                    .map(|(s, a)| s.step(a, mode))
+                                    .collect(),
+                            ),
+                        };
+                        if ctx.send(reply).is_err() {
+                            break;
+                        }
+                    }
+                })
+                .expect("spawning a vector-env worker thread");
+            Worker {
+                tx,
+                rx,
+                n: count,
+                handle: Some(handle),
+            }
+        })
+        .collect()
+}
+
+impl Drop for VectorEnv {
+    fn drop(&mut self) {
+        if let Backend::Threads(workers) = &mut self.backend {
+            for w in workers.iter_mut() {
+                let (tx, _) = channel();
+                drop(std::mem::replace(&mut w.tx, tx));
+                if let Some(h) = w.handle.take() {
+                    let _ = h.join();
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,45 @@
+//! Wrappers, grouped by what they change, as in `gymnasium.wrappers`:
+//! - [`common`]: `TimeLimit`, `RecordEpisodeStatistics` (episode bookkeeping);
+//! - [`stateful_observation`]: `NormalizeObservation` (running statistics that travel with a policy);
+//! - [`transform_observation`]: `TransformObservation` (any function of the observation);
+//! - [`transform_action`]: `ClipAction`.
+//!
+//! Each wrapper is an [`Env`](crate::Env) that forwards what it does not change (sensor panel,
+//! physics state) to the env inside.
+pub mod common;
+pub mod stateful_observation;
+pub mod transform_action;
+pub mod transform_observation;
+
+pub use common::{EpisodeStats, RecordEpisodeStatistics, TimeLimit};
+pub use stateful_observation::{NormalizeObservation, RunningMeanStd};
+pub use transform_action::ClipAction;
+pub use transform_observation::TransformObservation;
+
+/// Implements the `Env` methods a wrapper leaves unchanged by forwarding them to `self.env`.
+macro_rules! forward_env {
+    (spaces) => {
+        fn observation_space(&self) -> &$crate::Space {
+            self.env.observation_space()
+        }
+        fn action_space(&self) -> &$crate::Space {
+            self.env.action_space()
+        }
+        $crate::wrappers::forward_env!();
+    };
+    () => {
+        fn id(&self) -> &str {
+            self.env.id()
+        }
+        fn sensor_panel(&self) -> &[$crate::SensorGroup] {
+            self.env.sensor_panel()
+        }
+        fn read_sensors(&self, groups: &[usize], out: &mut Vec<f64>) -> $crate::Result<()> {
+            self.env.read_sensors(groups, out)
+        }
+        fn physics_state(&self) -> $crate::Result<$crate::PhysicsState> {
+            self.env.physics_state()
+        }
+    };
+}
+pub(crate) use forward_env;

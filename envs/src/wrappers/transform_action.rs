@@ -1,0 +1,56 @@
+//! Action transforms (`gymnasium/wrappers/transform_action.py`).
+use super::forward_env;
+use crate::core::{Action, Env, Info, Obs, PhysicsState, Step};
+use crate::error::Result;
+use crate::spaces::Space;
+
+/// Clips continuous actions to the action space's bounds (`gymnasium.wrappers.ClipAction`).
+/// NaN is not clipped into range: the env inside rejects it.
+pub struct ClipAction<E> {
+    env: E,
+    buf: Vec<f32>,
+}
+
+impl<E: Env> ClipAction<E> {
+    pub fn new(env: E) -> Self {
+        Self {
+            env,
+            buf: Vec::new(),
+        }
+    }
+}
+
+impl<E: Env> Env for ClipAction<E> {
+    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
+        self.env.reset(seed)
+    }
+    fn step(&mut self, action: &Action) -> Result<Step> {
+        match (action, self.env.action_space()) {
+            (Action::Continuous(a), Space::Box(b)) if a.len() == b.len() => {
+                self.buf.clear();
+                self.buf.extend(
+                    a.iter()
+                        .zip(b.low.iter().zip(&b.high))
+                        .map(|(&x, (&l, &h))| {
+                            if x.is_nan() {
+                                x
+                            } else {
+                                x.clamp(l as f32, h as f32)
+                            }
+                        }),
+                );
+                let clipped = Action::Continuous(std::mem::take(&mut self.buf));
+                let out = self.env.step(&clipped);
+                if let Action::Continuous(v) = clipped {
+                    self.buf = v;
+                }
+                out
+            }
+            _ => self.env.step(action),
+        }
+    }
+    fn set_physics_state(&mut self, state: &PhysicsState) -> Result<Obs> {
+        self.env.set_physics_state(state)
+    }
+    forward_env!(spaces);
+}
