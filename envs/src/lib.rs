@@ -19,6 +19,7 @@
 //! println!("{} -> reward {}", obs.as_vector().unwrap().len(), step.reward);
 //! # Ok::<(), serl_envs::EnvError>(())
 //! ```
+pub mod checker;
 pub mod core;
 pub mod error;
 pub mod kwargs;

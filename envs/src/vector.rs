@@ -103,13 +103,18 @@ struct Worker {
 
 enum Backend {
     Local(Vec<Slot>),
-    Threads(Vec<Worker>),
+    /// The calling thread steps `local` (the first chunk) while the workers step the others.
+    Threads {
+        local: Vec<Slot>,
+        workers: Vec<Worker>,
+    },
 }
 
 /// `num_envs` copies of an environment stepped in lockstep.
 ///
-/// With `workers > 1`, the copies are split into that many contiguous chunks, each stepped on its
-/// own thread; results come back in env order, so the outcome does not depend on `workers`.
+/// With `workers > 1`, the copies are split into that many contiguous chunks: the calling thread
+/// steps the first and `workers - 1` threads step the others. Results come back in env order, so
+/// the outcome does not depend on `workers`.
 pub struct VectorEnv {
     backend: Backend,
     num_envs: usize,
@@ -148,7 +153,12 @@ impl VectorEnv {
         let backend = if workers == 1 {
             Backend::Local(slots)
         } else {
-            Backend::Threads(spawn(slots, workers, mode))
+            let mut slots = slots;
+            let rest = slots.split_off(num_envs / workers + usize::from(num_envs % workers > 0));
+            Backend::Threads {
+                local: slots,
+                workers: spawn(rest, workers - 1, mode),
+            }
         };
         Ok(Self {
             backend,
@@ -192,15 +202,18 @@ impl VectorEnv {
                 .zip(&seeds)
                 .map(|(s, seed)| s.reset(*seed))
                 .collect::<Result<_>>()?,
-            Backend::Threads(workers) => {
-                let mut at = 0;
+            Backend::Threads { local, workers } => {
+                let mut at = local.len();
                 for w in workers.iter() {
                     send(w, Cmd::Reset(seeds[at..at + w.n].to_vec()))?;
                     at += w.n;
                 }
                 let mut out = Vec::with_capacity(self.num_envs);
+                for (s, seed) in local.iter_mut().zip(&seeds) {
+                    out.push(s.reset(*seed)?);
+                }
                 for w in workers.iter() {
-                    match w.rx.recv() {
+                    match recv_spin(&w.rx) {
                         Ok(Reply::Reset(r)) => out.extend(r?),
                         _ => return Err(dead()),
                     }
@@ -226,16 +239,25 @@ impl VectorEnv {
                 .zip(actions)
                 .map(|(s, a)| s.step(a, mode))
                 .collect::<Result<_>>()?,
-            Backend::Threads(workers) => {
-                let mut at = 0;
+            Backend::Threads { local, workers } => {
+                let mut at = local.len();
                 for w in workers.iter() {
                     send(w, Cmd::Step(actions[at..at + w.n].to_vec()))?;
                     at += w.n;
                 }
                 let mut out = Vec::with_capacity(self.num_envs);
                 let mut first_err = None;
+                for (s, a) in local.iter_mut().zip(actions) {
+                    match s.step(a, mode) {
+                        Ok(o) => out.push(o),
+                        Err(e) => {
+                            first_err = first_err.or(Some(e));
+                            break;
+                        }
+                    }
+                }
                 for w in workers.iter() {
-                    match w.rx.recv() {
+                    match recv_spin(&w.rx) {
                         Ok(Reply::Step(Ok(r))) => out.extend(r),
                         Ok(Reply::Step(Err(e))) => first_err = first_err.or(Some(e)),
                         _ => return Err(dead()),
@@ -260,6 +282,26 @@ impl VectorEnv {
     }
 }
 
+/// Receives with a short spin before blocking. On virtual machines a blocked thread can take tens
+/// of microseconds to wake, which is comparable with a whole env step; both sides of a vector-env
+/// round expect the other's message soon, so a brief spin keeps the two cores busy.
+fn recv_spin<T>(rx: &Receiver<T>) -> std::result::Result<T, std::sync::mpsc::RecvError> {
+    use std::sync::mpsc::TryRecvError;
+    let start = std::time::Instant::now();
+    loop {
+        for _ in 0..64 {
+            match rx.try_recv() {
+                Ok(v) => return Ok(v),
+                Err(TryRecvError::Disconnected) => return Err(std::sync::mpsc::RecvError),
+                Err(TryRecvError::Empty) => std::hint::spin_loop(),
+            }
+        }
+        if start.elapsed() > std::time::Duration::from_micros(200) {
+            return rx.recv();
+        }
+    }
+}
+
 fn dead() -> EnvError {
     EnvError::Invalid("a vector-env worker thread stopped unexpectedly".into())
 }
@@ -280,7 +322,7 @@ fn spawn(slots: Vec<Slot>, workers: usize, mode: AutoresetMode) -> Vec<Worker> {
             let handle = std::thread::Builder::new()
                 .name(format!("vector-env-{k}"))
                 .spawn(move || {
-                    for cmd in crx {
+                    while let Ok(cmd) = recv_spin(&crx) {
                         let reply = match cmd {
                             Cmd::Reset(seeds) => Reply::Reset(
                                 chunk
@@ -315,7 +357,7 @@ fn spawn(slots: Vec<Slot>, workers: usize, mode: AutoresetMode) -> Vec<Worker> {
 
 impl Drop for VectorEnv {
     fn drop(&mut self) {
-        if let Backend::Threads(workers) = &mut self.backend {
+        if let Backend::Threads { workers, .. } = &mut self.backend {
             for w in workers.iter_mut() {
                 let (tx, _) = channel();
                 drop(std::mem::replace(&mut w.tx, tx));

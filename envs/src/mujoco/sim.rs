@@ -3,7 +3,40 @@ use crate::core::PhysicsState;
 use crate::error::{EnvError, Result};
 use mujoco_rs::prelude::{MjData, MjModel};
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, Once};
+
+/// MuJoCo prints warnings to stdout and appends them to `MUJOCO_LOG.TXT` in the working directory
+/// by default; that would corrupt `env trace`'s JSON lines and litter the user's folders. Route
+/// them to stderr instead, each distinct message once per process.
+fn route_mujoco_log() {
+    static ONCE: Once = Once::new();
+    static SEEN: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    fn handler(m: &mujoco_rs::prelude::MjLogMessage) {
+        use mujoco_rs::prelude::MjtLogLevel;
+        if matches!(
+            m.level(),
+            MjtLogLevel::mjLOG_DEBUG | MjtLogLevel::mjLOG_INFO
+        ) {
+            return;
+        }
+        let text = m.subject().to_string();
+        if let Ok(mut seen) = SEEN.lock() {
+            if seen.contains(&text) {
+                return;
+            }
+            seen.push(text.clone());
+        }
+        let level = if m.level() == MjtLogLevel::mjLOG_ERROR {
+            "error"
+        } else {
+            "warning"
+        };
+        eprintln!("MuJoCo {level}: {text}");
+    }
+    // SAFETY: called once, before this process loads its first model (every Sim goes through
+    // `Sim::load`); `handler` is thread-safe (a Mutex) and does not call back into MuJoCo.
+    ONCE.call_once(|| unsafe { mujoco_rs::prelude::set_log_handler(handler) });
+}
 
 /// A loaded model and its data, stepped as `MujocoEnv` steps it.
 pub struct Sim {
@@ -17,6 +50,7 @@ pub struct Sim {
 impl Sim {
     /// `MjModel.from_xml_path` + `MjData(model)`; a missing or unparsable file is a typed error.
     pub fn load(path: &Path, frame_skip: usize) -> Result<Self> {
+        route_mujoco_log();
         if !path.is_file() {
             let hint = if path.exists() {
                 "it is not a file".to_string()

@@ -1,0 +1,237 @@
+//! `serl-bench env …`: list, info, trace, bench, check.
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use serl_envs::vector::{AutoresetMode, VectorEnv};
+use serl_envs::{Action, Env, make_with, parse_kwargs, registry, trace};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Subcommand, Debug)]
+pub enum EnvCommand {
+    /// List the registered environment ids and their aliases.
+    List,
+    /// Show an environment's spaces, timestep, keywords (with defaults) and sensor panel.
+    Info(InfoArgs),
+    /// Set the simulator to a state, apply actions, print one JSON object per step.
+    ///
+    /// STATE is {"qpos": [...], "qvel": [...]}; ACTIONS is a JSON array of action arrays. The env is
+    /// reset with --seed, set to STATE (then mj_forward), and each action (rounded to float32, as
+    /// Gymnasium's action space is) is applied. Each line is
+    /// {"obs": [...], "reward": r, "terminated": b, "truncated": b}; the trace stops after a step
+    /// that terminates or truncates.
+    Trace(TraceArgs),
+    /// Measure env steps per second with random actions (resets included).
+    ///
+    /// The last line printed is a JSON object with env, steps, envs, workers, seconds, steps_per_sec.
+    Bench(BenchArgs),
+    /// Run the env checker (API conventions, spaces, seeding determinism) on an environment.
+    Check(EnvArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct EnvArgs {
+    /// Environment id or alias (e.g. Hopper-v5, hopper, halfcheetah, walker, ant).
+    #[arg(long)]
+    pub env: String,
+    /// Keyword overrides, as in gym.make(id, key=value): e.g. --set reset_noise_scale=0.01
+    /// --set healthy_z_range=0.5,inf --set max_episode_steps=500.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Print the information as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct TraceArgs {
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// JSON file with {"qpos": [...], "qvel": [...]}.
+    #[arg(long)]
+    pub state: PathBuf,
+    /// JSON file with an array of actions, each an array of numbers.
+    #[arg(long)]
+    pub actions: PathBuf,
+    /// Seed of the reset that precedes setting the state.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Total env steps to take (over all copies).
+    #[arg(long, default_value_t = 100_000)]
+    pub steps: usize,
+    /// Number of env copies (a vector env when > 1).
+    #[arg(long, default_value_t = 1)]
+    pub envs: usize,
+    /// Worker threads stepping the copies (default: 1 for one env, else min(envs, cores)).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+fn make(args: &EnvArgs) -> Result<Box<dyn Env>> {
+    let kw = parse_kwargs(&args.set)?;
+    Ok(make_with(&args.env, &kw)?)
+}
+
+pub fn run(cmd: EnvCommand) -> Result<()> {
+    match cmd {
+        EnvCommand::List => {
+            for s in registry() {
+                println!(
+                    "{:<16} aliases: {:<36} {}",
+                    s.id,
+                    s.aliases.join(", "),
+                    s.description
+                );
+            }
+            Ok(())
+        }
+        EnvCommand::Info(a) => info(&a),
+        EnvCommand::Trace(a) => run_trace(&a),
+        EnvCommand::Bench(a) => bench(&a),
+        EnvCommand::Check(a) => {
+            let mut env = make(&a)?;
+            let report = serl_envs::checker::check_env(env.as_mut())?;
+            for line in &report {
+                println!("ok: {line}");
+            }
+            println!("{}: all {} checks passed", env.id(), report.len());
+            Ok(())
+        }
+    }
+}
+
+fn info(a: &InfoArgs) -> Result<()> {
+    let env = make(&a.env)?;
+    let spec = serl_envs::spec(&a.env.env)?;
+    let keywords = serl_envs::keywords(spec.id)?;
+    if a.json {
+        let v = serde_json::json!({
+            "id": spec.id,
+            "aliases": spec.aliases,
+            "observation_space": env.observation_space(),
+            "action_space": env.action_space(),
+            "max_episode_steps": spec.max_episode_steps,
+            "keywords": keywords.iter().map(|(k, d)| serde_json::json!({"name": k, "default": d})).collect::<Vec<_>>(),
+            "sensor_panel": env.sensor_panel(),
+            "assets": serl_envs::mujoco::assets_dir(),
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("{} — {}", spec.id, spec.description);
+    println!("observation space: {}", env.observation_space());
+    println!("action space:      {}", env.action_space());
+    println!("time limit:        {} steps", spec.max_episode_steps);
+    println!(
+        "model files:       {}",
+        serl_envs::mujoco::assets_dir().display()
+    );
+    println!("keywords (default):");
+    for (k, d) in &keywords {
+        println!("  {k} = {d}");
+    }
+    println!(
+        "sensor panel ({} groups; `obs@k` = part of the default observation at offset k):",
+        env.sensor_panel().len()
+    );
+    for g in env.sensor_panel() {
+        let at = g.obs_offset.map(|o| format!("obs@{o}")).unwrap_or_default();
+        println!("  {:<28} {:>2}  {:<8} {}", g.name, g.dim, at, g.source);
+    }
+    Ok(())
+}
+
+fn run_trace(a: &TraceArgs) -> Result<()> {
+    let mut env = make(&a.env)?;
+    let state = trace::load_state(&a.state)?;
+    let actions = trace::load_actions(&a.actions)?;
+    trace::check_actions(env.as_ref(), &actions, &a.actions)?;
+    let (_, steps) = trace::run(env.as_mut(), &state, &actions, a.seed)?;
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    for s in &steps {
+        serde_json::to_writer(&mut out, s)?;
+        out.write_all(b"\n")?;
+    }
+    out.flush()?;
+    Ok(())
+}
+
+fn bench(a: &BenchArgs) -> Result<()> {
+    if a.steps == 0 || a.envs == 0 {
+        bail!("--steps and --envs must be at least 1");
+    }
+    let kw = parse_kwargs(&a.env.set)?;
+    let spec = serl_envs::spec(&a.env.env)?;
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let workers = a
+        .workers
+        .unwrap_or(if a.envs == 1 { 1 } else { a.envs.min(cores) })
+        .max(1);
+    let mut rng = StdRng::seed_from_u64(a.seed);
+    let (taken, episodes, seconds) = if a.envs == 1 && workers == 1 {
+        let mut env = make_with(spec.id, &kw)?;
+        let space = env.action_space().clone();
+        env.reset(Some(a.seed))?;
+        let mut episodes = 0;
+        let t0 = Instant::now();
+        for _ in 0..a.steps {
+            let s = env.step(&space.sample_action(&mut rng))?;
+            if s.done() {
+                episodes += 1;
+                env.reset(None)?;
+            }
+        }
+        (a.steps, episodes, t0.elapsed().as_secs_f64())
+    } else {
+        let mut venv = VectorEnv::make(spec.id, &kw, a.envs, workers, AutoresetMode::NextStep)
+            .context("building the vector env")?;
+        let space = venv.single_action_space().clone();
+        venv.reset(Some(a.seed))?;
+        let rounds = a.steps.div_ceil(a.envs);
+        let mut episodes = 0;
+        let mut actions: Vec<Action> = Vec::with_capacity(a.envs);
+        let t0 = Instant::now();
+        for _ in 0..rounds {
+            actions.clear();
+            actions.extend((0..a.envs).map(|_| space.sample_action(&mut rng)));
+            let s = venv.step(&actions)?;
+            episodes += s
+                .terminated
+                .iter()
+                .zip(&s.truncated)
+                .filter(|(t, u)| **t || **u)
+                .count();
+        }
+        (rounds * a.envs, episodes, t0.elapsed().as_secs_f64())
+    };
+    let sps = taken as f64 / seconds;
+    println!(
+        "{}: {taken} steps ({episodes} episodes) on {} env(s) × {workers} worker(s) in {seconds:.2} s",
+        spec.id, a.envs
+    );
+    println!(
+        "{}",
+        serde_json::json!({"env": spec.id, "steps": taken, "envs": a.envs, "workers": workers,
+            "episodes": episodes, "seconds": seconds, "steps_per_sec": sps})
+    );
+    Ok(())
+}
