@@ -235,3 +235,15 @@ pub fn sensor_index(panel: &[SensorGroup], name: &str) -> Result<usize> {
             known: panel.iter().map(|g| g.name.clone()).collect(),
         })
 }
+
+impl std::fmt::Debug for dyn Env {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Env({}, obs {}, action {})",
+            self.id(),
+            self.observation_space(),
+            self.action_space()
+        )
+    }
+}

@@ -95,15 +95,24 @@ fn did_you_mean(s: &Option<String>) -> String {
     }
 }
 
-/// The closest candidate to `word` by edit distance, if it is close enough to be a plausible typo.
+/// The closest candidate to `word`: the nearest by edit distance when close enough to be a typo,
+/// else the shortest candidate that contains `word` (a prefix such as `reset_noise`).
 pub fn closest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
     let w = word.to_lowercase();
-    candidates
-        .into_iter()
-        .map(|c| (strsim::damerau_levenshtein(&w, &c.to_lowercase()), c))
+    let cands: Vec<&str> = candidates.into_iter().collect();
+    let typo = cands
+        .iter()
+        .map(|c| (strsim::damerau_levenshtein(&w, &c.to_lowercase()), *c))
         .filter(|(d, c)| *d <= (c.len().max(w.len()) / 3).max(2))
         .min_by_key(|(d, _)| *d)
-        .map(|(_, c)| c.to_string())
+        .map(|(_, c)| c.to_string());
+    typo.or_else(|| {
+        cands
+            .iter()
+            .filter(|c| w.len() >= 3 && c.to_lowercase().contains(&w))
+            .min_by_key(|c| c.len())
+            .map(|c| c.to_string())
+    })
 }
 
 pub type Result<T, E = EnvError> = std::result::Result<T, E>;

@@ -1,0 +1,209 @@
+//! The `serl-bench` binary: `env trace` prints exactly the Gymnasium reference trace, `env bench`
+//! ends with a JSON line, and bad input gives exit code 1 with a message that says what to do.
+use serde_json::Value;
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_serl-bench"))
+}
+
+fn tmp(name: &str, contents: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("serl-bench-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, contents).unwrap();
+    p
+}
+
+#[test]
+fn env_trace_prints_the_gymnasium_trace_line_by_line() {
+    let fx_path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/parity/hopper_small_actions_terminates.json");
+    let fx: Value = serde_json::from_str(&std::fs::read_to_string(fx_path).unwrap()).unwrap();
+    let state = tmp("state.json", &fx["state"].to_string());
+    // Append extra actions: the trace must stop at the terminating step anyway.
+    let mut actions = fx["actions"].as_array().unwrap().clone();
+    actions.extend(actions.clone());
+    let actions = tmp("actions.json", &Value::Array(actions).to_string());
+    let out = bin()
+        .args(["env", "trace", "--env", "Hopper-v5", "--state"])
+        .arg(&state)
+        .arg("--actions")
+        .arg(&actions)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let want = fx["steps"].as_array().unwrap();
+    assert_eq!(lines.len(), want.len(), "stops after the terminating step");
+    for (got, want) in lines.iter().zip(want) {
+        assert_eq!(got, want, "bit-exact obs/reward/terminated/truncated");
+    }
+    assert_eq!(lines.last().unwrap()["terminated"], Value::Bool(true));
+}
+
+#[test]
+fn env_bench_ends_with_a_json_line() {
+    let out = bin()
+        .args(["env", "bench", "--env", "hopper", "--steps", "2000"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let last: Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(last["env"], "Hopper-v5");
+    assert_eq!(last["steps"], 2000);
+    assert!(last["steps_per_sec"].as_f64().unwrap() > 0.0);
+    let out = bin()
+        .args([
+            "env",
+            "bench",
+            "--env",
+            "hopper",
+            "--steps",
+            "2000",
+            "--envs",
+            "4",
+            "--workers",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    let last: Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(
+        (last["envs"].as_u64(), last["workers"].as_u64()),
+        (Some(4), Some(2))
+    );
+}
+
+#[test]
+fn env_info_and_check_and_list_work() {
+    let out = bin()
+        .args(["env", "info", "--env", "ant", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["id"], "Ant-v5");
+    assert!(v["sensor_panel"].as_array().unwrap().len() > 50);
+    let out = bin()
+        .args(["env", "check", "--env", "walker"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let out = bin().args(["env", "list"]).output().unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    for id in ["Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5"] {
+        assert!(text.contains(id));
+    }
+}
+
+fn fails_with(args: &[&str], needle: &str) {
+    let out = bin().args(args).output().unwrap();
+    assert_eq!(out.status.code(), Some(1), "{args:?} should fail");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(needle),
+        "{args:?}: stderr {err:?} lacks {needle:?}"
+    );
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+}
+
+#[test]
+fn bad_input_on_the_command_line_is_a_clear_error() {
+    fails_with(
+        &["env", "info", "--env", "hoppr"],
+        "did you mean `Hopper-v5`",
+    );
+    fails_with(
+        &["env", "info", "--env", "hopper", "--set", "reset_noise=1"],
+        "did you mean `reset_noise_scale`",
+    );
+    fails_with(
+        &["env", "info", "--env", "hopper", "--set", "frame_skip"],
+        "key=value",
+    );
+    let state = tmp(
+        "s.json",
+        "{\"qpos\": [0, 1.25, 0, 0, 0, 0], \"qvel\": [0, 0, 0, 0, 0, 0]}",
+    );
+    let bad_state = tmp("bad.json", "{\"qpos\": [0, 1.25");
+    let short_state = tmp(
+        "short.json",
+        "{\"qpos\": [0, 1.25], \"qvel\": [0, 0, 0, 0, 0, 0]}",
+    );
+    let actions = tmp("a.json", "[[0.1, 0.2, 0.3]]");
+    let bad_actions = tmp("ba.json", "[[0.1, 0.2]]");
+    let s = state.to_str().unwrap();
+    let a = actions.to_str().unwrap();
+    fails_with(
+        &[
+            "env",
+            "trace",
+            "--env",
+            "hopper",
+            "--state",
+            "/nonexistent.json",
+            "--actions",
+            a,
+        ],
+        "cannot read",
+    );
+    fails_with(
+        &[
+            "env",
+            "trace",
+            "--env",
+            "hopper",
+            "--state",
+            bad_state.to_str().unwrap(),
+            "--actions",
+            a,
+        ],
+        "not a physics state",
+    );
+    fails_with(
+        &[
+            "env",
+            "trace",
+            "--env",
+            "hopper",
+            "--state",
+            short_state.to_str().unwrap(),
+            "--actions",
+            a,
+        ],
+        "2 qpos values, this model needs 6",
+    );
+    fails_with(
+        &[
+            "env",
+            "trace",
+            "--env",
+            "hopper",
+            "--state",
+            s,
+            "--actions",
+            bad_actions.to_str().unwrap(),
+        ],
+        "action 0 has 2 numbers",
+    );
+    fails_with(
+        &["env", "bench", "--env", "hopper", "--steps", "0"],
+        "at least 1",
+    );
+}
