@@ -3,6 +3,7 @@
 use crate::error::{EnvError, Result};
 use crate::spaces::Space;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 /// An image observation, row-major `height × width × channels`, one byte per value.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -100,9 +101,10 @@ impl Action {
 }
 
 /// Named scalars about a step or reset (Gymnasium's `info` dict, restricted to numbers).
+/// Keys are usually static names, so filling an `Info` allocates one vector and no strings.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Info {
-    pub entries: Vec<(String, f64)>,
+    pub entries: Vec<(Cow<'static, str>, f64)>,
 }
 
 impl Info {
@@ -110,14 +112,14 @@ impl Info {
         self.entries.iter().find(|(k, _)| k == key).map(|(_, v)| *v)
     }
     /// Sets `key` (replacing an earlier value).
-    pub fn insert(&mut self, key: impl Into<String>, value: f64) {
+    pub fn insert(&mut self, key: impl Into<Cow<'static, str>>, value: f64) {
         let key = key.into();
         match self.entries.iter_mut().find(|(k, _)| *k == key) {
             Some(e) => e.1 = value,
             None => self.entries.push((key, value)),
         }
     }
-    pub fn with(mut self, key: &str, value: f64) -> Self {
+    pub fn with(mut self, key: &'static str, value: f64) -> Self {
         self.insert(key, value);
         self
     }

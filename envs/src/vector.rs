@@ -296,7 +296,7 @@ fn recv_spin<T>(rx: &Receiver<T>) -> std::result::Result<T, std::sync::mpsc::Rec
                 Err(TryRecvError::Empty) => std::hint::spin_loop(),
             }
         }
-        if start.elapsed() > std::time::Duration::from_micros(200) {
+        if start.elapsed() > std::time::Duration::from_micros(2000) {
             return rx.recv();
         }
     }

@@ -81,6 +81,11 @@ pub struct BenchArgs {
     pub workers: Option<usize>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Also measure the same copies on one worker, alternating runs, and report the speed-up (a
+    /// ratio against an anchor measured in the same run; the machine is noisy), next to the ceiling
+    /// of this machine: as many independent single-env loops on as many threads, with no sync.
+    #[arg(long)]
+    pub compare: bool,
 }
 
 fn make(args: &EnvArgs) -> Result<Box<dyn Env>> {
@@ -179,59 +184,87 @@ fn bench(a: &BenchArgs) -> Result<()> {
     }
     let kw = parse_kwargs(&a.env.set)?;
     let spec = serl_envs::spec(&a.env.env)?;
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    let workers = a
-        .workers
-        .unwrap_or(if a.envs == 1 { 1 } else { a.envs.min(cores) })
-        .max(1);
-    let mut rng = StdRng::seed_from_u64(a.seed);
-    let (taken, episodes, seconds) = if a.envs == 1 && workers == 1 {
-        let mut env = make_with(spec.id, &kw)?;
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let workers = a.workers.unwrap_or(if a.envs == 1 { 1 } else { a.envs.min(cores) }).max(1);
+    let (taken, episodes, seconds) = measure(spec.id, &kw, a.envs, workers, a.steps, a.seed)?;
+    let sps = taken as f64 / seconds;
+    println!("{}: {taken} steps ({episodes} episodes) on {} env(s) × {workers} worker(s) in {seconds:.2} s", spec.id, a.envs);
+    let mut out = serde_json::json!({"env": spec.id, "steps": taken, "envs": a.envs, "workers": workers,
+        "episodes": episodes, "seconds": seconds, "steps_per_sec": sps});
+    if a.compare {
+        // Alternate one-worker and many-worker runs; take the best of each (noise only slows down).
+        let (mut best1, mut best_w, mut best_free) = (0.0f64, sps, 0.0f64);
+        for round in 0..3 {
+            let (t, _, s) = measure(spec.id, &kw, a.envs, 1, a.steps, a.seed)?;
+            best1 = best1.max(t as f64 / s);
+            best_free = best_free.max(independent(spec.id, &kw, workers, a.steps, a.seed)?);
+            if round < 2 {
+                let (t, _, s) = measure(spec.id, &kw, a.envs, workers, a.steps, a.seed)?;
+                best_w = best_w.max(t as f64 / s);
+            }
+        }
+        println!(
+            "speed-up of {workers} workers over 1: {:.2}x ({best_w:.0} vs {best1:.0} steps/s, best of 3); \
+             ceiling ({workers} independent loops, no sync): {:.2}x",
+            best_w / best1,
+            best_free / best1
+        );
+        out["one_worker_steps_per_sec"] = best1.into();
+        out["best_steps_per_sec"] = best_w.into();
+        out["speedup"] = (best_w / best1).into();
+        out["ceiling_speedup"] = (best_free / best1).into();
+    }
+    println!("{out}");
+    Ok(())
+}
+
+/// `threads` independent single-env loops at once (no synchronisation): steps per second in all.
+fn independent(id: &str, kw: &serl_envs::Kwargs, threads: usize, steps: usize, seed: u64) -> Result<f64> {
+    let t0 = Instant::now();
+    let per = steps.div_ceil(threads);
+    let handles: Vec<_> = (0..threads)
+        .map(|k| {
+            let (id, kw) = (id.to_string(), kw.clone());
+            std::thread::spawn(move || measure(&id, &kw, 1, 1, per, seed + k as u64).map(|r| r.0))
+        })
+        .collect();
+    let mut total = 0;
+    for h in handles {
+        total += h.join().map_err(|_| anyhow::anyhow!("a benchmark thread panicked"))??;
+    }
+    Ok(total as f64 / t0.elapsed().as_secs_f64())
+}
+
+/// Steps `envs` copies `steps` times in all with seeded random actions; returns (steps, episodes, seconds).
+fn measure(id: &str, kw: &serl_envs::Kwargs, envs: usize, workers: usize, steps: usize, seed: u64) -> Result<(usize, usize, f64)> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    if envs == 1 && workers == 1 {
+        let mut env = make_with(id, kw)?;
         let space = env.action_space().clone();
-        env.reset(Some(a.seed))?;
+        env.reset(Some(seed))?;
         let mut episodes = 0;
         let t0 = Instant::now();
-        for _ in 0..a.steps {
+        for _ in 0..steps {
             let s = env.step(&space.sample_action(&mut rng))?;
             if s.done() {
                 episodes += 1;
                 env.reset(None)?;
             }
         }
-        (a.steps, episodes, t0.elapsed().as_secs_f64())
-    } else {
-        let mut venv = VectorEnv::make(spec.id, &kw, a.envs, workers, AutoresetMode::NextStep)
-            .context("building the vector env")?;
-        let space = venv.single_action_space().clone();
-        venv.reset(Some(a.seed))?;
-        let rounds = a.steps.div_ceil(a.envs);
-        let mut episodes = 0;
-        let mut actions: Vec<Action> = Vec::with_capacity(a.envs);
-        let t0 = Instant::now();
-        for _ in 0..rounds {
-            actions.clear();
-            actions.extend((0..a.envs).map(|_| space.sample_action(&mut rng)));
-            let s = venv.step(&actions)?;
-            episodes += s
-                .terminated
-                .iter()
-                .zip(&s.truncated)
-                .filter(|(t, u)| **t || **u)
-                .count();
-        }
-        (rounds * a.envs, episodes, t0.elapsed().as_secs_f64())
-    };
-    let sps = taken as f64 / seconds;
-    println!(
-        "{}: {taken} steps ({episodes} episodes) on {} env(s) × {workers} worker(s) in {seconds:.2} s",
-        spec.id, a.envs
-    );
-    println!(
-        "{}",
-        serde_json::json!({"env": spec.id, "steps": taken, "envs": a.envs, "workers": workers,
-            "episodes": episodes, "seconds": seconds, "steps_per_sec": sps})
-    );
-    Ok(())
+        return Ok((steps, episodes, t0.elapsed().as_secs_f64()));
+    }
+    let mut venv = VectorEnv::make(id, kw, envs, workers, AutoresetMode::NextStep).context("building the vector env")?;
+    let space = venv.single_action_space().clone();
+    venv.reset(Some(seed))?;
+    let rounds = steps.div_ceil(envs);
+    let mut episodes = 0;
+    let mut actions: Vec<Action> = Vec::with_capacity(envs);
+    let t0 = Instant::now();
+    for _ in 0..rounds {
+        actions.clear();
+        actions.extend((0..envs).map(|_| space.sample_action(&mut rng)));
+        let s = venv.step(&actions)?;
+        episodes += s.terminated.iter().zip(&s.truncated).filter(|(t, u)| **t || **u).count();
+    }
+    Ok((rounds * envs, episodes, t0.elapsed().as_secs_f64()))
 }
