@@ -38,14 +38,22 @@ fn vector(c: &mut Criterion) {
     g.throughput(Throughput::Elements(16 * 100));
     g.sample_size(20);
     for workers in [1, 2] {
-        let mut v = VectorEnv::make("Hopper-v5", &Kwargs::new(), 16, workers, AutoresetMode::NextStep).unwrap();
+        let mut v = VectorEnv::make(
+            "Hopper-v5",
+            &Kwargs::new(),
+            16,
+            workers,
+            AutoresetMode::NextStep,
+        )
+        .unwrap();
         let space = v.single_action_space().clone();
         let mut rng = StdRng::seed_from_u64(0);
         v.reset(Some(0)).unwrap();
         g.bench_function(format!("{workers}_workers"), |b| {
             b.iter(|| {
                 for _ in 0..100 {
-                    let actions: Vec<Action> = (0..16).map(|_| space.sample_action(&mut rng)).collect();
+                    let actions: Vec<Action> =
+                        (0..16).map(|_| space.sample_action(&mut rng)).collect();
                     black_box(v.step(&actions).unwrap());
                 }
             })

@@ -3,7 +3,10 @@
 //! for HalfCheetah/Ant. Reseeding reproduces the same state; `reset(None)` continues the stream.
 use serl_envs::{Env, make};
 
-fn reset_states(id: &str, n: usize) -> (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
+/// qpos and qvel after `n` resets, and the noiseless start state.
+type Resets = (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>, Vec<f64>);
+
+fn reset_states(id: &str, n: usize) -> Resets {
     let mut env = make(id).unwrap();
     env.reset(Some(0)).unwrap();
     let (mut qs, mut vs) = (Vec::new(), Vec::new());

@@ -4,7 +4,9 @@ use crate::core::{Action, Env, Info, Obs};
 use crate::error::{EnvError, Result};
 use crate::kwargs::Kwargs;
 use crate::spaces::Space;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex, RwLock};
 use std::thread::JoinHandle;
 
 /// When a finished sub-environment is reset (Gymnasium 1.x `AutoresetMode`).
@@ -85,36 +87,68 @@ impl Slot {
     }
 }
 
-enum Cmd {
+/// What one round asks of every sub-environment.
+enum Job {
+    Idle,
     Reset(Vec<Option<u64>>),
     Step(Vec<Action>),
 }
-enum Reply {
-    Reset(Result<Vec<(Obs, Info)>>),
-    Step(Result<Vec<SlotOut>>),
+
+enum Out {
+    Reset(Obs, Info),
+    Step(SlotOut),
+}
+
+/// State shared by the calling thread and the worker threads. Sub-environments are claimed one at
+/// a time from `next`, so whoever is free steps the next copy: the round ends when the last copy is
+/// done, not when the slowest fixed chunk is (reset-heavy chunks would otherwise hold everyone up).
+struct Shared {
+    slots: Vec<Mutex<Slot>>,
+    outs: Vec<Mutex<Option<Result<Out>>>>,
+    job: RwLock<Job>,
+    next: AtomicUsize,
+    mode: AutoresetMode,
+}
+
+impl Shared {
+    /// Claims and runs sub-environments until none is left in this round.
+    fn work(&self) {
+        let job = self.job.read().unwrap_or_else(|e| e.into_inner());
+        loop {
+            let i = self.next.fetch_add(1, Ordering::AcqRel);
+            if i >= self.slots.len() {
+                break;
+            }
+            let mut slot = self.slots[i].lock().unwrap_or_else(|e| e.into_inner());
+            let out = match &*job {
+                Job::Idle => continue,
+                Job::Reset(seeds) => slot.reset(seeds[i]).map(|(o, info)| Out::Reset(o, info)),
+                Job::Step(actions) => slot.step(&actions[i], self.mode).map(Out::Step),
+            };
+            *self.outs[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(out);
+        }
+    }
 }
 
 struct Worker {
-    tx: Sender<Cmd>,
-    rx: Receiver<Reply>,
-    n: usize,
+    go: Sender<()>,
+    done: Receiver<()>,
     handle: Option<JoinHandle<()>>,
 }
 
 enum Backend {
     Local(Vec<Slot>),
-    /// The calling thread steps `local` (the first chunk) while the workers step the others.
-    Threads {
-        local: Vec<Slot>,
+    Pool {
+        shared: Arc<Shared>,
         workers: Vec<Worker>,
     },
 }
 
 /// `num_envs` copies of an environment stepped in lockstep.
 ///
-/// With `workers > 1`, the copies are split into that many contiguous chunks: the calling thread
-/// steps the first and `workers - 1` threads step the others. Results come back in env order, so
-/// the outcome does not depend on `workers`.
+/// With `workers > 1`, the calling thread and `workers - 1` threads share each round's copies,
+/// claiming them one at a time. Every copy keeps its own generator and results come back in env
+/// order, so the outcome does not depend on `workers`.
 pub struct VectorEnv {
     backend: Backend,
     num_envs: usize,
@@ -153,12 +187,17 @@ impl VectorEnv {
         let backend = if workers == 1 {
             Backend::Local(slots)
         } else {
-            let mut slots = slots;
-            let rest = slots.split_off(num_envs / workers + usize::from(num_envs % workers > 0));
-            Backend::Threads {
-                local: slots,
-                workers: spawn(rest, workers - 1, mode),
-            }
+            let shared = Arc::new(Shared {
+                outs: (0..num_envs).map(|_| Mutex::new(None)).collect(),
+                slots: slots.into_iter().map(Mutex::new).collect(),
+                job: RwLock::new(Job::Idle),
+                next: AtomicUsize::new(num_envs),
+                mode,
+            });
+            let workers = (1..workers)
+                .map(|k| spawn_worker(k, shared.clone()))
+                .collect();
+            Backend::Pool { shared, workers }
         };
         Ok(Self {
             backend,
@@ -202,24 +241,13 @@ impl VectorEnv {
                 .zip(&seeds)
                 .map(|(s, seed)| s.reset(*seed))
                 .collect::<Result<_>>()?,
-            Backend::Threads { local, workers } => {
-                let mut at = local.len();
-                for w in workers.iter() {
-                    send(w, Cmd::Reset(seeds[at..at + w.n].to_vec()))?;
-                    at += w.n;
-                }
-                let mut out = Vec::with_capacity(self.num_envs);
-                for (s, seed) in local.iter_mut().zip(&seeds) {
-                    out.push(s.reset(*seed)?);
-                }
-                for w in workers.iter() {
-                    match recv_spin(&w.rx) {
-                        Ok(Reply::Reset(r)) => out.extend(r?),
-                        _ => return Err(dead()),
-                    }
-                }
-                out
-            }
+            Backend::Pool { shared, workers } => round(shared, workers, Job::Reset(seeds))?
+                .into_iter()
+                .map(|o| match o {
+                    Out::Reset(obs, info) => (obs, info),
+                    Out::Step(_) => unreachable!("a reset round returns resets"),
+                })
+                .collect(),
         };
         Ok(pairs.into_iter().unzip())
     }
@@ -239,34 +267,14 @@ impl VectorEnv {
                 .zip(actions)
                 .map(|(s, a)| s.step(a, mode))
                 .collect::<Result<_>>()?,
-            Backend::Threads { local, workers } => {
-                let mut at = local.len();
-                for w in workers.iter() {
-                    send(w, Cmd::Step(actions[at..at + w.n].to_vec()))?;
-                    at += w.n;
-                }
-                let mut out = Vec::with_capacity(self.num_envs);
-                let mut first_err = None;
-                for (s, a) in local.iter_mut().zip(actions) {
-                    match s.step(a, mode) {
-                        Ok(o) => out.push(o),
-                        Err(e) => {
-                            first_err = first_err.or(Some(e));
-                            break;
-                        }
-                    }
-                }
-                for w in workers.iter() {
-                    match recv_spin(&w.rx) {
-                        Ok(Reply::Step(Ok(r))) => out.extend(r),
-                        Ok(Reply::Step(Err(e))) => first_err = first_err.or(Some(e)),
-                        _ => return Err(dead()),
-                    }
-                }
-                if let Some(e) = first_err {
-                    return Err(e);
-                }
-                out
+            Backend::Pool { shared, workers } => {
+                round(shared, workers, Job::Step(actions.to_vec()))?
+                    .into_iter()
+                    .map(|o| match o {
+                        Out::Step(s) => s,
+                        Out::Reset(..) => unreachable!("a step round returns steps"),
+                    })
+                    .collect()
             }
         };
         let mut v = VectorStep::default();
@@ -279,6 +287,53 @@ impl VectorEnv {
             v.final_obs.push(o.final_obs);
         }
         Ok(v)
+    }
+}
+
+/// Runs one round on the pool: publish the job, wake the workers, work along, wait, collect.
+fn round(shared: &Shared, workers: &[Worker], job: Job) -> Result<Vec<Out>> {
+    *shared.job.write().unwrap_or_else(|e| e.into_inner()) = job;
+    shared.next.store(0, Ordering::Release);
+    for w in workers {
+        w.go.send(()).map_err(|_| dead())?;
+    }
+    shared.work();
+    for w in workers {
+        recv_spin(&w.done).map_err(|_| dead())?;
+    }
+    let mut out = Vec::with_capacity(shared.outs.len());
+    let mut first_err = None;
+    for o in &shared.outs {
+        match o.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            Some(Ok(v)) => out.push(v),
+            Some(Err(e)) => first_err = first_err.or(Some(e)),
+            None => return Err(dead()),
+        }
+    }
+    match first_err {
+        Some(e) => Err(e),
+        None => Ok(out),
+    }
+}
+
+fn spawn_worker(k: usize, shared: Arc<Shared>) -> Worker {
+    let (go, go_rx) = channel::<()>();
+    let (done_tx, done) = channel::<()>();
+    let handle = std::thread::Builder::new()
+        .name(format!("vector-env-{k}"))
+        .spawn(move || {
+            while recv_spin(&go_rx).is_ok() {
+                shared.work();
+                if done_tx.send(()).is_err() {
+                    break;
+                }
+            }
+        })
+        .expect("spawning a vector-env worker thread");
+    Worker {
+        go,
+        done,
+        handle: Some(handle),
     }
 }
 
@@ -296,7 +351,7 @@ fn recv_spin<T>(rx: &Receiver<T>) -> std::result::Result<T, std::sync::mpsc::Rec
                 Err(TryRecvError::Empty) => std::hint::spin_loop(),
             }
         }
-        if start.elapsed() > std::time::Duration::from_micros(2000) {
+        if start.elapsed() > std::time::Duration::from_millis(2) {
             return rx.recv();
         }
     }
@@ -306,61 +361,12 @@ fn dead() -> EnvError {
     EnvError::Invalid("a vector-env worker thread stopped unexpectedly".into())
 }
 
-fn send(w: &Worker, cmd: Cmd) -> Result<()> {
-    w.tx.send(cmd).map_err(|_| dead())
-}
-
-fn spawn(slots: Vec<Slot>, workers: usize, mode: AutoresetMode) -> Vec<Worker> {
-    let n = slots.len();
-    let mut it = slots.into_iter();
-    (0..workers)
-        .map(|k| {
-            let count = n / workers + usize::from(k < n % workers);
-            let mut chunk: Vec<Slot> = it.by_ref().take(count).collect();
-            let (tx, crx) = channel::<Cmd>();
-            let (ctx, rx) = channel::<Reply>();
-            let handle = std::thread::Builder::new()
-                .name(format!("vector-env-{k}"))
-                .spawn(move || {
-                    while let Ok(cmd) = recv_spin(&crx) {
-                        let reply = match cmd {
-                            Cmd::Reset(seeds) => Reply::Reset(
-                                chunk
-                                    .iter_mut()
-                                    .zip(seeds)
-                                    .map(|(s, seed)| s.reset(seed))
-                                    .collect(),
-                            ),
-                            Cmd::Step(actions) => Reply::Step(
-                                chunk
-                                    .iter_mut()
-                                    .zip(&actions)
-                                    .map(|(s, a)| s.step(a, mode))
-                                    .collect(),
-                            ),
-                        };
-                        if ctx.send(reply).is_err() {
-                            break;
-                        }
-                    }
-                })
-                .expect("spawning a vector-env worker thread");
-            Worker {
-                tx,
-                rx,
-                n: count,
-                handle: Some(handle),
-            }
-        })
-        .collect()
-}
-
 impl Drop for VectorEnv {
     fn drop(&mut self) {
-        if let Backend::Threads { workers, .. } = &mut self.backend {
+        if let Backend::Pool { workers, .. } = &mut self.backend {
             for w in workers.iter_mut() {
-                let (tx, _) = channel();
-                drop(std::mem::replace(&mut w.tx, tx));
+                let (go, _) = channel();
+                drop(std::mem::replace(&mut w.go, go));
                 if let Some(h) = w.handle.take() {
                     let _ = h.join();
                 }

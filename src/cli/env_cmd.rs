@@ -184,11 +184,19 @@ fn bench(a: &BenchArgs) -> Result<()> {
     }
     let kw = parse_kwargs(&a.env.set)?;
     let spec = serl_envs::spec(&a.env.env)?;
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let workers = a.workers.unwrap_or(if a.envs == 1 { 1 } else { a.envs.min(cores) }).max(1);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let workers = a
+        .workers
+        .unwrap_or(if a.envs == 1 { 1 } else { a.envs.min(cores) })
+        .max(1);
     let (taken, episodes, seconds) = measure(spec.id, &kw, a.envs, workers, a.steps, a.seed)?;
     let sps = taken as f64 / seconds;
-    println!("{}: {taken} steps ({episodes} episodes) on {} env(s) × {workers} worker(s) in {seconds:.2} s", spec.id, a.envs);
+    println!(
+        "{}: {taken} steps ({episodes} episodes) on {} env(s) × {workers} worker(s) in {seconds:.2} s",
+        spec.id, a.envs
+    );
     let mut out = serde_json::json!({"env": spec.id, "steps": taken, "envs": a.envs, "workers": workers,
         "episodes": episodes, "seconds": seconds, "steps_per_sec": sps});
     if a.compare {
@@ -219,7 +227,13 @@ fn bench(a: &BenchArgs) -> Result<()> {
 }
 
 /// `threads` independent single-env loops at once (no synchronisation): steps per second in all.
-fn independent(id: &str, kw: &serl_envs::Kwargs, threads: usize, steps: usize, seed: u64) -> Result<f64> {
+fn independent(
+    id: &str,
+    kw: &serl_envs::Kwargs,
+    threads: usize,
+    steps: usize,
+    seed: u64,
+) -> Result<f64> {
     let t0 = Instant::now();
     let per = steps.div_ceil(threads);
     let handles: Vec<_> = (0..threads)
@@ -230,13 +244,22 @@ fn independent(id: &str, kw: &serl_envs::Kwargs, threads: usize, steps: usize, s
         .collect();
     let mut total = 0;
     for h in handles {
-        total += h.join().map_err(|_| anyhow::anyhow!("a benchmark thread panicked"))??;
+        total += h
+            .join()
+            .map_err(|_| anyhow::anyhow!("a benchmark thread panicked"))??;
     }
     Ok(total as f64 / t0.elapsed().as_secs_f64())
 }
 
 /// Steps `envs` copies `steps` times in all with seeded random actions; returns (steps, episodes, seconds).
-fn measure(id: &str, kw: &serl_envs::Kwargs, envs: usize, workers: usize, steps: usize, seed: u64) -> Result<(usize, usize, f64)> {
+fn measure(
+    id: &str,
+    kw: &serl_envs::Kwargs,
+    envs: usize,
+    workers: usize,
+    steps: usize,
+    seed: u64,
+) -> Result<(usize, usize, f64)> {
     let mut rng = StdRng::seed_from_u64(seed);
     if envs == 1 && workers == 1 {
         let mut env = make_with(id, kw)?;
@@ -253,7 +276,8 @@ fn measure(id: &str, kw: &serl_envs::Kwargs, envs: usize, workers: usize, steps:
         }
         return Ok((steps, episodes, t0.elapsed().as_secs_f64()));
     }
-    let mut venv = VectorEnv::make(id, kw, envs, workers, AutoresetMode::NextStep).context("building the vector env")?;
+    let mut venv = VectorEnv::make(id, kw, envs, workers, AutoresetMode::NextStep)
+        .context("building the vector env")?;
     let space = venv.single_action_space().clone();
     venv.reset(Some(seed))?;
     let rounds = steps.div_ceil(envs);
@@ -264,7 +288,12 @@ fn measure(id: &str, kw: &serl_envs::Kwargs, envs: usize, workers: usize, steps:
         actions.clear();
         actions.extend((0..envs).map(|_| space.sample_action(&mut rng)));
         let s = venv.step(&actions)?;
-        episodes += s.terminated.iter().zip(&s.truncated).filter(|(t, u)| **t || **u).count();
+        episodes += s
+            .terminated
+            .iter()
+            .zip(&s.truncated)
+            .filter(|(t, u)| **t || **u)
+            .count();
     }
     Ok((rounds * envs, episodes, t0.elapsed().as_secs_f64()))
 }

@@ -169,7 +169,9 @@ impl<T: Task> Env for MujocoEnv<T> {
         let after = self.task.xy_position(&self.sim);
         let dt = self.sim.dt();
         let xy_velocity = [(after[0] - before[0]) / dt, (after[1] - before[1]) / dt];
-        let mut info = Info { entries: Vec::with_capacity(10) };
+        let mut info = Info {
+            entries: Vec::with_capacity(10),
+        };
         let (reward, terminated) = self.task.reward(&self.sim, xy_velocity, a, &mut info);
         if terminated {
             self.needs_reset = Some(true);

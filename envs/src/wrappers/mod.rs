@@ -1,8 +1,8 @@
 //! Wrappers, grouped by what they change, as in `gymnasium.wrappers`:
-//! - [`common`]: `TimeLimit`, `RecordEpisodeStatistics` (episode bookkeeping);
-//! - [`stateful_observation`]: `NormalizeObservation` (running statistics that travel with a policy);
-//! - [`transform_observation`]: `TransformObservation` (any function of the observation);
-//! - [`transform_action`]: `ClipAction`.
+//! - [`common`] — `TimeLimit`, `RecordEpisodeStatistics` (episode bookkeeping);
+//! - [`stateful_observation`] — `NormalizeObservation` (running statistics that travel with a policy);
+//! - [`transform_observation`] — `TransformObservation` (any function of the observation);
+//! - [`transform_action`] — `ClipAction`.
 //!
 //! Each wrapper is an [`Env`](crate::Env) that forwards what it does not change (sensor panel,
 //! physics state) to the env inside.

@@ -34,12 +34,12 @@ impl RunningMeanStd {
     pub fn update(&mut self, x: &[f64]) {
         let batch_count = 1.0;
         let tot = self.count + batch_count;
-        for i in 0..self.mean.len() {
-            let delta = x[i] - self.mean[i];
-            self.mean[i] += delta * batch_count / tot;
-            let m_a = self.var[i] * self.count;
+        for ((m, v), &xi) in self.mean.iter_mut().zip(self.var.iter_mut()).zip(x) {
+            let delta = xi - *m;
+            *m += delta * batch_count / tot;
+            let m_a = *v * self.count;
             let m2 = m_a + delta * delta * self.count * batch_count / tot;
-            self.var[i] = m2 / tot;
+            *v = m2 / tot;
         }
         self.count = tot;
     }
