@@ -9,13 +9,19 @@
 //! - [`schedule`]: `paper` (Table 2), `official`, TOML files; [`stage`]: the stage machine that
 //!   yields S_n observations and (s_n, s_{n+1}) pairs during the overlap period, and collects D_n;
 //!   [`dataset`]: D_n saved as `.npz`.
+pub mod dataset;
 pub mod error;
 pub mod evolution;
 pub mod layout;
 pub mod pixel;
+pub mod schedule;
+pub mod stage;
 pub mod vector;
 
 pub use error::{EvoError, Result};
 pub use evolution::{Context, Evolution};
 pub use layout::{ImageLayout, Layout, Segment};
+pub use dataset::Dataset;
+pub use schedule::{Chain, OpSpec, Schedule};
 pub use serl_envs as envs;
+pub use stage::StagedEnv;

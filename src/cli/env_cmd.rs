@@ -29,6 +29,20 @@ pub enum EnvCommand {
     Bench(BenchArgs),
     /// Run the env checker (API conventions, spaces, seeding determinism) on an environment.
     Check(EnvArgs),
+    /// Print each stage's observation layout under a state-evolution schedule.
+    Describe(DescribeArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct DescribeArgs {
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Schedule: paper, paper-15, official, or a TOML file (see `serl-bench list evolutions`).
+    #[arg(long, default_value = "paper")]
+    pub schedule: String,
+    /// Seed that draws the schedule's parameters (angles, matrices, patches).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 #[derive(Args, Debug)]
@@ -61,9 +75,15 @@ pub struct TraceArgs {
     /// JSON file with an array of actions, each an array of numbers.
     #[arg(long)]
     pub actions: PathBuf,
-    /// Seed of the reset that precedes setting the state.
+    /// Seed of the reset that precedes setting the state (and of the schedule's parameters).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Print observations in stage N of this schedule (paper, paper-15, official, or a TOML file).
+    #[arg(long)]
+    pub schedule: Option<String>,
+    /// The stage whose observations are printed (0 = the task's own observation).
+    #[arg(long, default_value_t = 0, requires = "schedule")]
+    pub stage: usize,
 }
 
 #[derive(Args, Debug)]
@@ -108,6 +128,7 @@ pub fn run(cmd: EnvCommand) -> Result<()> {
         }
         EnvCommand::Info(a) => info(&a),
         EnvCommand::Trace(a) => run_trace(&a),
+        EnvCommand::Describe(a) => describe(&a),
         EnvCommand::Bench(a) => bench(&a),
         EnvCommand::Check(a) => {
             let mut env = make(&a)?;
@@ -162,8 +183,36 @@ fn info(a: &InfoArgs) -> Result<()> {
     Ok(())
 }
 
+/// The env at `stage` of `schedule` (built with `seed`).
+pub fn staged(env: Box<dyn Env>, schedule: &str, stage: usize, seed: u64) -> Result<serl_evolutions::StagedEnv> {
+    let sched = serl_evolutions::Schedule::named(schedule, env.as_ref())?;
+    let chain = sched.build(env.as_ref(), seed)?;
+    Ok(serl_evolutions::StagedEnv::new(env, chain, stage, seed)?)
+}
+
+fn describe(a: &DescribeArgs) -> Result<()> {
+    let env = make(&a.env)?;
+    let id = env.id().to_string();
+    let sched = serl_evolutions::Schedule::named(&a.schedule, env.as_ref())?;
+    let chain = sched.build(env.as_ref(), a.seed)?;
+    println!("{id} under schedule `{}` (seed {}), {} evolutions", chain.name, a.seed, chain.len());
+    for (n, layout) in chain.layouts.iter().enumerate() {
+        if n == 0 {
+            println!("\nstage 0: the task's own observation");
+        } else {
+            println!("\nstage {n}: f_{} = {}", n - 1, chain.ops[n - 1].describe());
+        }
+        print!("{layout}");
+    }
+    Ok(())
+}
+
 fn run_trace(a: &TraceArgs) -> Result<()> {
-    let mut env = make(&a.env)?;
+    let env = make(&a.env)?;
+    let mut env: Box<dyn Env> = match &a.schedule {
+        Some(s) => Box::new(staged(env, s, a.stage, a.seed)?),
+        None => env,
+    };
     let state = trace::load_state(&a.state)?;
     let actions = trace::load_actions(&a.actions)?;
     trace::check_actions(env.as_ref(), &actions, &a.actions)?;

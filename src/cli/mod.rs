@@ -1,4 +1,5 @@
 //! The `serl-bench` command line (clap): argument definitions and dispatch.
+mod data_cmd;
 mod env_cmd;
 
 use clap::{Parser, Subcommand};
@@ -10,6 +11,9 @@ use clap::{Parser, Subcommand};
 ///   serl-bench env info --env hopper
 ///   serl-bench env bench --env hopper --steps 200000
 ///   serl-bench env trace --env Hopper-v5 --state state.json --actions actions.json
+///   serl-bench list evolutions
+///   serl-bench env describe --env hopper --schedule paper --seed 0
+///   serl-bench data collect --env hopper --schedule paper --stage 1 --out d1.npz
 #[derive(Parser, Debug)]
 #[command(name = "serl-bench", version, about, long_about, verbatim_doc_comment)]
 pub struct Cli {
@@ -22,6 +26,20 @@ pub enum Command {
     /// Environments: list, describe, benchmark, trace and check them.
     #[command(subcommand)]
     Env(env_cmd::EnvCommand),
+    /// List what serl-bench knows: environments, evolution operators and schedules.
+    List {
+        #[arg(value_enum)]
+        what: ListWhat,
+    },
+    /// Datasets D_n of paired observations: collect and inspect them.
+    #[command(subcommand)]
+    Data(data_cmd::DataCommand),
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum ListWhat {
+    Envs,
+    Evolutions,
 }
 
 /// Parses the command line, runs it, and turns errors into a message and exit code 1.
@@ -40,5 +58,18 @@ pub fn main() -> std::process::ExitCode {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Env(cmd) => env_cmd::run(cmd),
+        Command::Data(cmd) => data_cmd::run(cmd),
+        Command::List { what: ListWhat::Envs } => env_cmd::run(env_cmd::EnvCommand::List),
+        Command::List { what: ListWhat::Evolutions } => {
+            println!("operators (use in a schedule file as `op = \"<name>\"`):");
+            for (n, d) in serl_evolutions::schedule::OPERATORS {
+                println!("  {n:<18} {d}");
+            }
+            println!("schedules (--schedule NAME, or a path to a TOML file):");
+            for (n, d) in serl_evolutions::schedule::SCHEDULES {
+                println!("  {n:<18} {d}");
+            }
+            Ok(())
+        }
     }
 }
