@@ -9,7 +9,7 @@
 //! - reset noise `U(±0.1)` on all 15 qpos values (quaternion included, not renormalised), `0.1·N(0,1)` on qvel.
 use super::panel::PanelOptions;
 use super::sim::Sim;
-use super::{Task, add, control_cost, healthy_reward, normal_noise, numpy_sum_f64, uniform_noise};
+use super::{Task, control_cost, healthy_reward, noise_uniform_normal, numpy_sum_f64};
 use crate::core::Info;
 use crate::error::{EnvError, Result};
 use crate::kwargs::KwReader;
@@ -95,16 +95,7 @@ impl Task for AntV5 {
         self.reset_noise_scale
     }
     fn reset_noise(&self, sim: &Sim, rng: &mut StdRng) -> (Vec<f64>, Vec<f64>) {
-        let s = self.reset_noise_scale;
-        let qpos = add(
-            sim.init_qpos(),
-            &uniform_noise(rng, s, sim.init_qpos().len()),
-        );
-        let qvel = add(
-            sim.init_qvel(),
-            &normal_noise(rng, s, sim.init_qvel().len()),
-        );
-        (qpos, qvel)
+        noise_uniform_normal(sim, rng, self.reset_noise_scale)
     }
     fn xy_position(&self, sim: &Sim) -> [f64; 2] {
         let p = sim.xpos()[self.main_body];

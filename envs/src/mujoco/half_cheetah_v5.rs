@@ -5,7 +5,7 @@
 //! - never terminates; reset noise `U(±0.1)` on qpos, `0.1·N(0, 1)` on qvel.
 use super::panel::PanelOptions;
 use super::sim::Sim;
-use super::{Task, add, control_cost, normal_noise, uniform_noise};
+use super::{Task, control_cost, noise_uniform_normal};
 use crate::core::Info;
 use crate::error::Result;
 use crate::kwargs::KwReader;
@@ -46,16 +46,7 @@ impl Task for HalfCheetahV5 {
         self.reset_noise_scale
     }
     fn reset_noise(&self, sim: &Sim, rng: &mut StdRng) -> (Vec<f64>, Vec<f64>) {
-        let s = self.reset_noise_scale;
-        let qpos = add(
-            sim.init_qpos(),
-            &uniform_noise(rng, s, sim.init_qpos().len()),
-        );
-        let qvel = add(
-            sim.init_qvel(),
-            &normal_noise(rng, s, sim.init_qvel().len()),
-        );
-        (qpos, qvel)
+        noise_uniform_normal(sim, rng, self.reset_noise_scale)
     }
     fn xy_position(&self, sim: &Sim) -> [f64; 2] {
         [sim.qpos()[0], 0.0]

@@ -7,7 +7,7 @@
 //! - terminated = not healthy (when `terminate_when_unhealthy`); reset noise `U(±0.005)` on qpos and qvel.
 use super::panel::PanelOptions;
 use super::sim::Sim;
-use super::{Task, add, control_cost, healthy_reward, uniform_noise};
+use super::{PlanarWeights, Task, noise_uniform_uniform, planar_reset_info, planar_reward};
 use crate::core::Info;
 use crate::error::Result;
 use crate::kwargs::KwReader;
@@ -72,16 +72,7 @@ impl Task for HopperV5 {
         self.reset_noise_scale
     }
     fn reset_noise(&self, sim: &Sim, rng: &mut StdRng) -> (Vec<f64>, Vec<f64>) {
-        let s = self.reset_noise_scale;
-        let qpos = add(
-            sim.init_qpos(),
-            &uniform_noise(rng, s, sim.init_qpos().len()),
-        );
-        let qvel = add(
-            sim.init_qvel(),
-            &uniform_noise(rng, s, sim.init_qvel().len()),
-        );
-        (qpos, qvel)
+        noise_uniform_uniform(sim, rng, self.reset_noise_scale)
     }
     fn xy_position(&self, sim: &Sim) -> [f64; 2] {
         [sim.qpos()[0], 0.0]
@@ -93,25 +84,16 @@ impl Task for HopperV5 {
         action: &[f32],
         info: &mut Info,
     ) -> (f64, bool) {
-        let x_velocity = xy_velocity[0];
-        let forward_reward = self.forward_reward_weight * x_velocity;
+        let w = PlanarWeights {
+            forward: self.forward_reward_weight,
+            ctrl: self.ctrl_cost_weight,
+            healthy: self.healthy_reward,
+        };
         let healthy = self.is_healthy(sim);
-        let survive = healthy_reward(healthy, self.healthy_reward);
-        let rewards = forward_reward + survive;
-        let ctrl_cost = control_cost(self.ctrl_cost_weight, action);
-        let reward = rewards - ctrl_cost;
-        let q = sim.qpos();
-        info.insert("x_position", q[0]);
-        info.insert("z_distance_from_origin", q[1] - sim.init_qpos()[1]);
-        info.insert("x_velocity", x_velocity);
-        info.insert("reward_forward", forward_reward);
-        info.insert("reward_ctrl", -ctrl_cost);
-        info.insert("reward_survive", survive);
+        let reward = planar_reward(sim, &w, xy_velocity[0], action, healthy, info);
         (reward, !healthy && self.terminate_when_unhealthy)
     }
     fn reset_info(&self, sim: &Sim) -> Info {
-        Info::default()
-            .with("x_position", sim.qpos()[0])
-            .with("z_distance_from_origin", sim.qpos()[1] - sim.init_qpos()[1])
+        planar_reset_info(sim)
     }
 }

@@ -283,6 +283,70 @@ pub(crate) fn normal_noise(rng: &mut StdRng, s: f64, n: usize) -> Vec<f64> {
         .collect()
 }
 
-pub(crate) fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
+fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
     a.iter().zip(b).map(|(x, y)| x + y).collect()
+}
+
+/// Gymnasium's `reset_model` for Hopper and Walker2d: `init + U(±s)` on qpos, then on qvel.
+pub(crate) fn noise_uniform_uniform(sim: &Sim, rng: &mut StdRng, s: f64) -> (Vec<f64>, Vec<f64>) {
+    let qpos = add(
+        sim.init_qpos(),
+        &uniform_noise(rng, s, sim.init_qpos().len()),
+    );
+    let qvel = add(
+        sim.init_qvel(),
+        &uniform_noise(rng, s, sim.init_qvel().len()),
+    );
+    (qpos, qvel)
+}
+
+/// Gymnasium's `reset_model` for HalfCheetah and Ant: `init + U(±s)` on qpos, `init + s·N(0, 1)` on qvel.
+pub(crate) fn noise_uniform_normal(sim: &Sim, rng: &mut StdRng, s: f64) -> (Vec<f64>, Vec<f64>) {
+    let qpos = add(
+        sim.init_qpos(),
+        &uniform_noise(rng, s, sim.init_qpos().len()),
+    );
+    let qvel = add(
+        sim.init_qvel(),
+        &normal_noise(rng, s, sim.init_qvel().len()),
+    );
+    (qpos, qvel)
+}
+
+/// The weights of Hopper-v5's and Walker2d-v5's `_get_rew`.
+pub(crate) struct PlanarWeights {
+    pub forward: f64,
+    pub ctrl: f64,
+    pub healthy: f64,
+}
+
+/// `_get_rew` and `step` info of Hopper-v5 and Walker2d-v5, which differ only in `is_healthy`:
+/// `reward = (forward_reward + healthy_reward) - ctrl_cost`, in that order of operations.
+pub(crate) fn planar_reward(
+    sim: &Sim,
+    w: &PlanarWeights,
+    x_velocity: f64,
+    action: &[f32],
+    healthy: bool,
+    info: &mut Info,
+) -> f64 {
+    let forward_reward = w.forward * x_velocity;
+    let survive = healthy_reward(healthy, w.healthy);
+    let rewards = forward_reward + survive;
+    let ctrl_cost = control_cost(w.ctrl, action);
+    let q = sim.qpos();
+    info.insert("x_position", q[0]);
+    info.insert("z_distance_from_origin", q[1] - sim.init_qpos()[1]);
+    info.insert("x_velocity", x_velocity);
+    info.insert("reward_forward", forward_reward);
+    info.insert("reward_ctrl", -ctrl_cost);
+    info.insert("reward_survive", survive);
+    rewards - ctrl_cost
+}
+
+/// `_get_reset_info` of Hopper-v5 and Walker2d-v5.
+pub(crate) fn planar_reset_info(sim: &Sim) -> Info {
+    Info::default()
+        .with("x_position", sim.qpos()[0])
+        .with("z_distance_from_origin", sim.qpos()[1] - sim.init_qpos()[1])
 }
