@@ -4,7 +4,9 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use serl_envs::{Env, Obs, make};
-use serl_evolutions::vector::{AddSensors, LinearMap, OfficialPhysics, PairMode, RemoveSensors, Rotate, UnitScale};
+use serl_evolutions::vector::{
+    AddSensors, LinearMap, OfficialPhysics, PairMode, RemoveSensors, Rotate, UnitScale,
+};
 use serl_evolutions::{Context, Evolution, Layout, Schedule, StagedEnv};
 use std::hint::black_box;
 
@@ -28,7 +30,19 @@ fn ops(c: &mut Criterion) {
     for (k, op) in ops.iter_mut().enumerate() {
         let name = format!("{}_{k}", op.kind());
         g.bench_function(name, |b| {
-            b.iter(|| black_box(op.apply(black_box(&x), Context { env: env.as_ref(), raw: &x }, &mut rng).unwrap()))
+            b.iter(|| {
+                black_box(
+                    op.apply(
+                        black_box(&x),
+                        Context {
+                            env: env.as_ref(),
+                            raw: &x,
+                        },
+                        &mut rng,
+                    )
+                    .unwrap(),
+                )
+            })
         });
     }
     g.finish();
@@ -51,8 +65,12 @@ fn chain(c: &mut Criterion) {
         }
         s.reward
     }
-    g.bench_function("halfcheetah_raw", |b| b.iter(|| black_box(step(raw.as_mut(), &a))));
-    g.bench_function("halfcheetah_paper_stage5", |b| b.iter(|| black_box(step(&mut staged, &a))));
+    g.bench_function("halfcheetah_raw", |b| {
+        b.iter(|| black_box(step(raw.as_mut(), &a)))
+    });
+    g.bench_function("halfcheetah_paper_stage5", |b| {
+        b.iter(|| black_box(step(&mut staged, &a)))
+    });
     g.finish();
 }
 

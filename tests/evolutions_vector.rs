@@ -14,7 +14,10 @@ fn hopper() -> Box<dyn Env> {
 fn apply(op: &mut dyn Evolution, x: &[f64], env: &dyn Env) -> Vec<f64> {
     let raw = Obs::Vector(x.to_vec());
     let mut rng = StdRng::seed_from_u64(0);
-    op.apply(&raw, Context { env, raw: &raw }, &mut rng).unwrap().into_vector().unwrap()
+    op.apply(&raw, Context { env, raw: &raw }, &mut rng)
+        .unwrap()
+        .into_vector()
+        .unwrap()
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -81,7 +84,10 @@ fn remove_sensors_drops_exactly_the_named_groups() {
     let mut op = RemoveSensors::new(&l, &["qpos/thigh_joint".into(), "qvel/rootz".into()]).unwrap();
     let x: Vec<f64> = (0..11).map(|i| i as f64).collect();
     // qpos/thigh_joint is value 2, qvel/rootz value 6.
-    assert_eq!(apply(&mut op, &x, env.as_ref()), vec![0.0, 1.0, 3.0, 4.0, 5.0, 7.0, 8.0, 9.0, 10.0]);
+    assert_eq!(
+        apply(&mut op, &x, env.as_ref()),
+        vec![0.0, 1.0, 3.0, 4.0, 5.0, 7.0, 8.0, 9.0, 10.0]
+    );
     assert_eq!(op.output().dim(), 9);
     assert!(op.output().find("qvel/rootz").is_none() && op.output().find("qvel/rootx").is_some());
 }
@@ -94,19 +100,34 @@ fn added_sensors_read_the_true_state() {
         env.step(&Action::Continuous(vec![0.2, -0.3, 0.1])).unwrap();
     }
     let l = Layout::of_env(env.as_ref());
-    let mut op = AddSensors::new(&l, env.sensor_panel(), &["qpos/rootx".into(), "cvel/foot".into()]).unwrap();
+    let mut op = AddSensors::new(
+        &l,
+        env.sensor_panel(),
+        &["qpos/rootx".into(), "cvel/foot".into()],
+    )
+    .unwrap();
     let y = apply(&mut op, &[0.0; 11], env.as_ref());
     assert_eq!(y.len(), 11 + 1 + 6);
-    assert_eq!(y[11], env.physics_state().unwrap().qpos[0], "qpos/rootx is the true x position");
+    assert_eq!(
+        y[11],
+        env.physics_state().unwrap().qpos[0],
+        "qpos/rootx is the true x position"
+    );
     assert!(y[12..].iter().any(|v| *v != 0.0), "cvel/foot moves");
     // Adding a sensor that is already observed is refused.
-    let e = AddSensors::new(&l, env.sensor_panel(), &["qvel/rootx".into()]).err().unwrap();
+    let e = AddSensors::new(&l, env.sensor_panel(), &["qvel/rootx".into()])
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("already observed"), "{e}");
 }
 
 #[test]
 fn physical_planes_are_the_ones_the_public_code_rotates() {
-    for (id, want) in [("hopper", vec![[5, 6]]), ("halfcheetah", vec![[8, 9]]), ("walker", vec![[8, 9]])] {
+    for (id, want) in [
+        ("hopper", vec![[5, 6]]),
+        ("halfcheetah", vec![[8, 9]]),
+        ("walker", vec![[8, 9]]),
+    ] {
         let env = make(id).unwrap();
         let l = Layout::of_env(env.as_ref());
         let rot = Rotate::with_angle(&l, 30.0, &PairMode::Physical).unwrap();
@@ -115,14 +136,25 @@ fn physical_planes_are_the_ones_the_public_code_rotates() {
     let env = make("ant").unwrap();
     let l = Layout::of_env(env.as_ref());
     let rot = Rotate::with_angle(&l, 30.0, &PairMode::Physical).unwrap();
-    assert!(rot.pairs().starts_with(&[[13, 14], [16, 17]]), "{:?}", rot.pairs());
+    assert!(
+        rot.pairs().starts_with(&[[13, 14], [16, 17]]),
+        "{:?}",
+        rot.pairs()
+    );
 }
 
 #[test]
 fn the_same_seed_builds_the_same_schedule_and_different_seeds_differ() {
     let env = hopper();
     let s = Schedule::named("paper", env.as_ref()).unwrap();
-    let d = |seed| s.build(env.as_ref(), seed).unwrap().ops.iter().map(|o| o.describe()).collect::<Vec<_>>();
+    let d = |seed| {
+        s.build(env.as_ref(), seed)
+            .unwrap()
+            .ops
+            .iter()
+            .map(|o| o.describe())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(d(7), d(7));
     assert_ne!(d(7), d(8));
 }
@@ -139,7 +171,10 @@ fn stages_compose_as_in_the_paper() {
     let (raw, _) = raw_env.reset(Some(11)).unwrap();
     let (s2, _) = staged.reset(Some(11)).unwrap();
     let mut rng = StdRng::seed_from_u64(0);
-    let ctx = Context { env: raw_env.as_ref(), raw: &raw };
+    let ctx = Context {
+        env: raw_env.as_ref(),
+        raw: &raw,
+    };
     let s1 = manual.ops[0].apply(&raw, ctx, &mut rng).unwrap();
     let want = manual.ops[1].apply(&s1, ctx, &mut rng).unwrap();
     assert_eq!(s2, want);
@@ -150,7 +185,10 @@ fn stages_compose_as_in_the_paper() {
 #[test]
 fn overlap_period_gives_paired_observations() {
     let env = hopper();
-    let chain = Schedule::named("paper", env.as_ref()).unwrap().build(env.as_ref(), 0).unwrap();
+    let chain = Schedule::named("paper", env.as_ref())
+        .unwrap()
+        .build(env.as_ref(), 0)
+        .unwrap();
     let mut staged = StagedEnv::new(env, chain, 2, 0).unwrap();
     assert!(staged.paired().is_none());
     staged.set_overlap(true).unwrap();
@@ -158,7 +196,10 @@ fn overlap_period_gives_paired_observations() {
     let s = staged.step(&Action::Continuous(vec![0.1; 3])).unwrap();
     let (a, b) = staged.paired().unwrap();
     assert_eq!(a, &s.obs);
-    assert_eq!((a.as_vector().unwrap().len(), b.as_vector().unwrap().len()), (9, 18));
+    assert_eq!(
+        (a.as_vector().unwrap().len(), b.as_vector().unwrap().len()),
+        (9, 18)
+    );
     // S_3 = S_2 plus the new sensors, read from the true state.
     assert_eq!(&b.as_vector().unwrap()[..9], a.as_vector().unwrap());
     staged.set_stage(5).unwrap();
@@ -168,7 +209,10 @@ fn overlap_period_gives_paired_observations() {
 #[test]
 fn official_schedule_scales_and_rotates_the_raw_observation() {
     let env = hopper();
-    let chain = Schedule::named("official", env.as_ref()).unwrap().build(env.as_ref(), 0).unwrap();
+    let chain = Schedule::named("official", env.as_ref())
+        .unwrap()
+        .build(env.as_ref(), 0)
+        .unwrap();
     let mut staged = StagedEnv::new(hopper(), chain, 4, 0).unwrap();
     let (s4, _) = staged.reset(Some(2)).unwrap();
     let raw = staged.stage_obs(0).unwrap().as_vector().unwrap().to_vec();
@@ -182,7 +226,10 @@ fn official_schedule_scales_and_rotates_the_raw_observation() {
 #[test]
 fn long_and_user_defined_schedules_run() {
     let env = make("halfcheetah").unwrap();
-    let chain = Schedule::named("paper-15", env.as_ref()).unwrap().build(env.as_ref(), 1).unwrap();
+    let chain = Schedule::named("paper-15", env.as_ref())
+        .unwrap()
+        .build(env.as_ref(), 1)
+        .unwrap();
     assert_eq!(chain.len(), 15);
     let mut staged = StagedEnv::new(env, chain, 15, 1).unwrap();
     staged.reset(Some(0)).unwrap();
@@ -205,10 +252,17 @@ fn long_and_user_defined_schedules_run() {
         noise_std = 0.0
     "#;
     let sched = Schedule::from_toml(text).unwrap();
-    assert_eq!(Schedule::from_toml(&sched.to_toml()).unwrap(), sched, "TOML round trip");
+    assert_eq!(
+        Schedule::from_toml(&sched.to_toml()).unwrap(),
+        sched,
+        "TOML round trip"
+    );
     let env = hopper();
     let chain = sched.build(env.as_ref(), 0).unwrap();
-    assert_eq!(chain.layouts.iter().map(|l| l.dim()).collect::<Vec<_>>(), vec![11, 11, 11, 8]);
+    assert_eq!(
+        chain.layouts.iter().map(|l| l.dim()).collect::<Vec<_>>(),
+        vec![11, 11, 11, 8]
+    );
     assert!(chain.ops[1].describe().contains("+45.00°"));
 }
 
@@ -219,57 +273,136 @@ fn bad_input_is_a_typed_error() {
     // Wrong input size.
     let mut op = UnitScale::new(&l, &[("*".into(), 2.0)]).unwrap();
     let raw = Obs::Vector(vec![0.0; 5]);
-    let e = op.apply(&raw, Context { env: env.as_ref(), raw: &raw }, &mut StdRng::seed_from_u64(0)).unwrap_err();
-    assert!(matches!(e, EvoError::InputDim { expected: 11, got: 5, .. }), "{e}");
+    let e = op
+        .apply(
+            &raw,
+            Context {
+                env: env.as_ref(),
+                raw: &raw,
+            },
+            &mut StdRng::seed_from_u64(0),
+        )
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            EvoError::InputDim {
+                expected: 11,
+                got: 5,
+                ..
+            }
+        ),
+        "{e}"
+    );
     // Unknown sensor names, with a suggestion.
-    let e = RemoveSensors::new(&l, &["qvel/thigh_jiont".into()]).err().unwrap();
-    assert!(e.to_string().contains("did you mean `qvel/thigh_joint`"), "{e}");
-    let e = AddSensors::new(&l, env.sensor_panel(), &["cvel/fot".into()]).err().unwrap();
+    let e = RemoveSensors::new(&l, &["qvel/thigh_jiont".into()])
+        .err()
+        .unwrap();
+    assert!(
+        e.to_string().contains("did you mean `qvel/thigh_joint`"),
+        "{e}"
+    );
+    let e = AddSensors::new(&l, env.sensor_panel(), &["cvel/fot".into()])
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("did you mean `cvel/foot`"), "{e}");
     // Bad parameters.
-    assert!(Rotate::new(&l, f64::NAN, 5.0, 1.0, &PairMode::Physical, &mut StdRng::seed_from_u64(0)).is_err());
+    assert!(
+        Rotate::new(
+            &l,
+            f64::NAN,
+            5.0,
+            1.0,
+            &PairMode::Physical,
+            &mut StdRng::seed_from_u64(0)
+        )
+        .is_err()
+    );
     assert!(Rotate::with_angle(&l, 30.0, &PairMode::Explicit(vec![[0, 0]])).is_err());
     assert!(LinearMap::new(&l, Some(0), 0.0, 10.0, &mut StdRng::seed_from_u64(0)).is_err());
     assert!(LinearMap::new(&l, None, -1.0, 10.0, &mut StdRng::seed_from_u64(0)).is_err());
     assert!(UnitScale::new(&l, &[("qvel/*".into(), 0.0)]).is_err());
-    assert!(RemoveSensors::new(&l, &l.segments().iter().map(|s| s.name.clone()).collect::<Vec<_>>()).is_err());
+    assert!(
+        RemoveSensors::new(
+            &l,
+            &l.segments()
+                .iter()
+                .map(|s| s.name.clone())
+                .collect::<Vec<_>>()
+        )
+        .is_err()
+    );
     // Malformed schedules.
-    for text in ["name = \"x\"", "name = \"x\"\n[[stage]]\nop = \"spin\"", "name = \"x\"\n[[stage]]\nop = \"rotate\"\nangel_deg = 3", "[[stage"] {
-        assert!(matches!(Schedule::from_toml(text), Err(EvoError::ScheduleFile { .. })), "{text:?}");
+    for text in [
+        "name = \"x\"",
+        "name = \"x\"\n[[stage]]\nop = \"spin\"",
+        "name = \"x\"\n[[stage]]\nop = \"rotate\"\nangel_deg = 3",
+        "[[stage",
+    ] {
+        assert!(
+            matches!(
+                Schedule::from_toml(text),
+                Err(EvoError::ScheduleFile { .. })
+            ),
+            "{text:?}"
+        );
     }
     let e = Schedule::named("papr", env.as_ref()).err().unwrap();
     assert!(e.to_string().contains("did you mean `paper`"), "{e}");
-    let e = Schedule::from_file(std::path::Path::new("/nonexistent/s.toml")).err().unwrap();
+    let e = Schedule::from_file(std::path::Path::new("/nonexistent/s.toml"))
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("cannot read"), "{e}");
     // A schedule that names a sensor the task does not have fails when built, saying which stage.
-    let s = Schedule::from_toml("name = \"x\"\n[[stage]]\nop = \"remove-sensors\"\nsensors = [\"qpos/nose\"]").unwrap();
+    let s = Schedule::from_toml(
+        "name = \"x\"\n[[stage]]\nop = \"remove-sensors\"\nsensors = [\"qpos/nose\"]",
+    )
+    .unwrap();
     assert!(s.build(env.as_ref(), 0).is_err());
     // A stage outside the schedule.
-    let chain = Schedule::named("paper", env.as_ref()).unwrap().build(env.as_ref(), 0).unwrap();
-    assert!(matches!(StagedEnv::new(hopper(), chain, 6, 0).err().unwrap(), EvoError::NoSuchStage { stage: 6, last: 5 }));
+    let chain = Schedule::named("paper", env.as_ref())
+        .unwrap()
+        .build(env.as_ref(), 0)
+        .unwrap();
+    assert!(matches!(
+        StagedEnv::new(hopper(), chain, 6, 0).err().unwrap(),
+        EvoError::NoSuchStage { stage: 6, last: 5 }
+    ));
 }
 
 #[test]
 fn datasets_hold_ten_trajectories_and_round_trip_through_npz() {
     let env = hopper();
-    let chain = Schedule::named("paper", env.as_ref()).unwrap().build(env.as_ref(), 3).unwrap();
+    let chain = Schedule::named("paper", env.as_ref())
+        .unwrap()
+        .build(env.as_ref(), 3)
+        .unwrap();
     let mut staged = StagedEnv::new(env, chain, 1, 3).unwrap();
     let space = staged.action_space().clone();
     let mut rng = StdRng::seed_from_u64(9);
     let d = Dataset::collect(&mut staged, 10, 100, &mut |_| space.sample_action(&mut rng)).unwrap();
     assert_eq!(d.episode_returns.len(), 10);
     assert_eq!(d.episode_lengths.iter().sum::<u64>() as usize, d.len());
-    assert_eq!(d.terminated.iter().filter(|t| **t).count() + d.truncated.iter().filter(|t| **t).count(), 10);
+    assert_eq!(
+        d.terminated.iter().filter(|t| **t).count() + d.truncated.iter().filter(|t| **t).count(),
+        10
+    );
     assert_eq!((d.meta.layout.dim(), d.meta.next_layout.dim()), (9, 9));
     let p = std::env::temp_dir().join(format!("serl-bench-d1-{}.npz", std::process::id()));
     d.save(&p).unwrap();
     assert_eq!(Dataset::load(&p).unwrap(), d, "bit-exact round trip");
     // Same seeds, same data.
     let env = hopper();
-    let chain = Schedule::named("paper", env.as_ref()).unwrap().build(env.as_ref(), 3).unwrap();
+    let chain = Schedule::named("paper", env.as_ref())
+        .unwrap()
+        .build(env.as_ref(), 3)
+        .unwrap();
     let mut staged = StagedEnv::new(env, chain, 1, 3).unwrap();
     let mut rng = StdRng::seed_from_u64(9);
-    assert_eq!(Dataset::collect(&mut staged, 10, 100, &mut |_| space.sample_action(&mut rng)).unwrap(), d);
+    assert_eq!(
+        Dataset::collect(&mut staged, 10, 100, &mut |_| space.sample_action(&mut rng)).unwrap(),
+        d
+    );
     // A file that is not a dataset is refused.
     std::fs::write(&p, b"not a zip").unwrap();
     assert!(matches!(Dataset::load(&p), Err(EvoError::Dataset { .. })));

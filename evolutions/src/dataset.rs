@@ -84,9 +84,17 @@ impl Dataset {
 
     /// Collects `trajectories` episodes with `policy` acting on s_n, with the overlap period on.
     /// The env is reset with `seed`, `seed + 1`, … for the successive episodes.
-    pub fn collect(env: &mut StagedEnv, trajectories: usize, seed: u64, policy: &mut dyn FnMut(&Obs) -> Action) -> Result<Dataset> {
+    pub fn collect(
+        env: &mut StagedEnv,
+        trajectories: usize,
+        seed: u64,
+        policy: &mut dyn FnMut(&Obs) -> Action,
+    ) -> Result<Dataset> {
         if trajectories == 0 {
-            return Err(EvoError::Invalid { op: "collect", message: "collect at least one trajectory".into() });
+            return Err(EvoError::Invalid {
+                op: "collect",
+                message: "collect at least one trajectory".into(),
+            });
         }
         let stage = env.stage();
         env.set_overlap(true)?;
@@ -157,7 +165,10 @@ impl Dataset {
     /// `next_obs_next_stage`, `terminated`, `truncated`, `episode_returns`, `episode_lengths`
     /// and `meta_json` (UTF-8 bytes of [`Meta`]).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let err = |e: std::io::Error| EvoError::Dataset { path: path.display().to_string(), message: e.to_string() };
+        let err = |e: std::io::Error| EvoError::Dataset {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        };
         let tmp = path.with_extension("npz.partial");
         {
             let mut npz = npyz::npz::NpzWriter::create(&tmp).map_err(err)?;
@@ -179,12 +190,30 @@ impl Dataset {
                     Column::U8(v) => write(&mut npz, name, &obs_shape(layout), v).map_err(err)?,
                 }
             }
-            write(&mut npz, "actions", &[n, self.meta.action_dim as u64], &self.actions).map_err(err)?;
+            write(
+                &mut npz,
+                "actions",
+                &[n, self.meta.action_dim as u64],
+                &self.actions,
+            )
+            .map_err(err)?;
             write(&mut npz, "rewards", &[n], &self.rewards).map_err(err)?;
             write(&mut npz, "terminated", &[n], &self.terminated).map_err(err)?;
             write(&mut npz, "truncated", &[n], &self.truncated).map_err(err)?;
-            write(&mut npz, "episode_returns", &[self.episode_returns.len() as u64], &self.episode_returns).map_err(err)?;
-            write(&mut npz, "episode_lengths", &[self.episode_lengths.len() as u64], &self.episode_lengths).map_err(err)?;
+            write(
+                &mut npz,
+                "episode_returns",
+                &[self.episode_returns.len() as u64],
+                &self.episode_returns,
+            )
+            .map_err(err)?;
+            write(
+                &mut npz,
+                "episode_lengths",
+                &[self.episode_lengths.len() as u64],
+                &self.episode_lengths,
+            )
+            .map_err(err)?;
             let meta = serde_json::to_vec(&self.meta).expect("meta serialises");
             write(&mut npz, "meta_json", &[meta.len() as u64], &meta).map_err(err)?;
         }
@@ -194,14 +223,25 @@ impl Dataset {
     /// Reads a dataset written by [`save`](Self::save); a file of another format, or whose arrays
     /// disagree with its layouts, is refused.
     pub fn load(path: &Path) -> Result<Dataset> {
-        let bad = |m: String| EvoError::Dataset { path: path.display().to_string(), message: m };
-        let mut npz = npyz::npz::NpzArchive::open(path).map_err(|e| bad(format!("cannot open as .npz: {e}")))?;
+        let bad = |m: String| EvoError::Dataset {
+            path: path.display().to_string(),
+            message: m,
+        };
+        let mut npz = npyz::npz::NpzArchive::open(path)
+            .map_err(|e| bad(format!("cannot open as .npz: {e}")))?;
         let meta_bytes: Vec<u8> = read(&mut npz, "meta_json").map_err(&bad)?;
-        let meta: Meta = serde_json::from_slice(&meta_bytes).map_err(|e| bad(format!("meta_json is not a serl-bench dataset header: {e}")))?;
+        let meta: Meta = serde_json::from_slice(&meta_bytes)
+            .map_err(|e| bad(format!("meta_json is not a serl-bench dataset header: {e}")))?;
         if meta.format != FORMAT {
-            return Err(bad(format!("format `{}`, expected `{FORMAT}`", meta.format)));
+            return Err(bad(format!(
+                "format `{}`, expected `{FORMAT}`",
+                meta.format
+            )));
         }
-        let col = |npz: &mut npyz::npz::NpzArchive<_>, name: &str, layout: &Layout| -> std::result::Result<Column, String> {
+        let col = |npz: &mut npyz::npz::NpzArchive<_>,
+                   name: &str,
+                   layout: &Layout|
+         -> std::result::Result<Column, String> {
             Ok(match layout {
                 Layout::Vector(_) => Column::F64(read(npz, name)?),
                 Layout::Image(_) => Column::U8(read(npz, name)?),
@@ -211,7 +251,8 @@ impl Dataset {
             obs: col(&mut npz, "obs", &meta.layout).map_err(&bad)?,
             obs_next_stage: col(&mut npz, "obs_next_stage", &meta.next_layout).map_err(&bad)?,
             next_obs: col(&mut npz, "next_obs", &meta.layout).map_err(&bad)?,
-            next_obs_next_stage: col(&mut npz, "next_obs_next_stage", &meta.next_layout).map_err(&bad)?,
+            next_obs_next_stage: col(&mut npz, "next_obs_next_stage", &meta.next_layout)
+                .map_err(&bad)?,
             actions: read(&mut npz, "actions").map_err(&bad)?,
             rewards: read(&mut npz, "rewards").map_err(&bad)?,
             terminated: read(&mut npz, "terminated").map_err(&bad)?,
@@ -231,14 +272,19 @@ impl Dataset {
             && d.truncated.len() == n
             && d.episode_returns.len() == d.episode_lengths.len();
         if !ok {
-            return Err(bad("array sizes disagree with the layouts in meta_json (truncated or edited file?)".into()));
+            return Err(bad(
+                "array sizes disagree with the layouts in meta_json (truncated or edited file?)"
+                    .into(),
+            ));
         }
         Ok(d)
     }
 }
 
 fn pair(env: &StagedEnv) -> (Obs, Obs) {
-    let (a, b) = env.paired().expect("the overlap period is on while collecting");
+    let (a, b) = env
+        .paired()
+        .expect("the overlap period is on while collecting");
     (a.clone(), b.clone())
 }
 
@@ -249,12 +295,23 @@ fn write<T: npyz::AutoSerialize + Copy, W: std::io::Write + std::io::Seek>(
     data: &[T],
 ) -> std::io::Result<()> {
     use npyz::WriterBuilder;
-    let mut w = npz.array::<T>(name, Default::default())?.default_dtype().shape(shape).begin_nd()?;
+    let mut w = npz
+        .array::<T>(name, Default::default())?
+        .default_dtype()
+        .shape(shape)
+        .begin_nd()?;
     w.extend(data.iter().copied())?;
     w.finish()
 }
 
-fn read<T: npyz::Deserialize, R: std::io::Read + std::io::Seek>(npz: &mut npyz::npz::NpzArchive<R>, name: &str) -> std::result::Result<Vec<T>, String> {
-    let arr = npz.by_name(name).map_err(|e| format!("array `{name}`: {e}"))?.ok_or_else(|| format!("array `{name}` is missing"))?;
-    arr.into_vec::<T>().map_err(|e| format!("array `{name}`: {e}"))
+fn read<T: npyz::Deserialize, R: std::io::Read + std::io::Seek>(
+    npz: &mut npyz::npz::NpzArchive<R>,
+    name: &str,
+) -> std::result::Result<Vec<T>, String> {
+    let arr = npz
+        .by_name(name)
+        .map_err(|e| format!("array `{name}`: {e}"))?
+        .ok_or_else(|| format!("array `{name}` is missing"))?;
+    arr.into_vec::<T>()
+        .map_err(|e| format!("array `{name}`: {e}"))
 }

@@ -35,8 +35,16 @@ pub trait Evolution: Send {
 pub fn vector<'a>(op: &'static str, x: &'a Obs, layout: &Layout) -> Result<&'a [f64]> {
     match x {
         Obs::Vector(v) if v.len() == layout.dim() => Ok(v),
-        Obs::Vector(v) => Err(EvoError::InputDim { op, expected: layout.dim(), got: v.len() }),
-        Obs::Image(_) => Err(EvoError::ObsKind { op, expected: "vector", got: "image" }),
+        Obs::Vector(v) => Err(EvoError::InputDim {
+            op,
+            expected: layout.dim(),
+            got: v.len(),
+        }),
+        Obs::Image(_) => Err(EvoError::ObsKind {
+            op,
+            expected: "vector",
+            got: "image",
+        }),
     }
 }
 
@@ -44,12 +52,28 @@ pub fn vector<'a>(op: &'static str, x: &'a Obs, layout: &Layout) -> Result<&'a [
 pub fn image<'a>(op: &'static str, x: &'a Obs, layout: &Layout) -> Result<&'a serl_envs::Image> {
     match (x, layout) {
         (Obs::Image(img), Layout::Image(l)) => {
-            if img.height != l.height || img.width != l.width || img.channels != l.channels || img.data.len() != l.len() {
-                return Err(EvoError::InputDim { op, expected: l.len(), got: img.data.len() });
+            if img.height != l.height
+                || img.width != l.width
+                || img.channels != l.channels
+                || img.data.len() != l.len()
+            {
+                return Err(EvoError::InputDim {
+                    op,
+                    expected: l.len(),
+                    got: img.data.len(),
+                });
             }
             Ok(img)
         }
-        (Obs::Image(_), Layout::Vector(_)) => Err(EvoError::ObsKind { op, expected: "vector", got: "image" }),
-        (Obs::Vector(_), _) => Err(EvoError::ObsKind { op, expected: "image", got: "vector" }),
+        (Obs::Image(_), Layout::Vector(_)) => Err(EvoError::ObsKind {
+            op,
+            expected: "vector",
+            got: "image",
+        }),
+        (Obs::Vector(_), _) => Err(EvoError::ObsKind {
+            op,
+            expected: "image",
+            got: "vector",
+        }),
     }
 }

@@ -29,7 +29,14 @@ pub struct ImageLayout {
 
 impl ImageLayout {
     pub fn new(height: usize, width: usize, channels: usize, grid: (usize, usize)) -> Self {
-        Self { height, width, channels, grid, hidden: vec![false; grid.0 * grid.1], history: Vec::new() }
+        Self {
+            height,
+            width,
+            channels,
+            grid,
+            hidden: vec![false; grid.0 * grid.1],
+            history: Vec::new(),
+        }
     }
     pub fn len(&self) -> usize {
         self.height * self.width * self.channels
@@ -40,8 +47,16 @@ impl ImageLayout {
     /// Pixel rectangle `(y0, y1, x0, x1)` (half-open) of patch `p` (row-major index).
     pub fn patch_rect(&self, p: usize) -> (usize, usize, usize, usize) {
         let (r, c) = (p / self.grid.1, p % self.grid.1);
-        let (ph, pw) = (self.height.div_ceil(self.grid.0), self.width.div_ceil(self.grid.1));
-        (r * ph, ((r + 1) * ph).min(self.height), c * pw, ((c + 1) * pw).min(self.width))
+        let (ph, pw) = (
+            self.height.div_ceil(self.grid.0),
+            self.width.div_ceil(self.grid.1),
+        );
+        (
+            r * ph,
+            ((r + 1) * ph).min(self.height),
+            c * pw,
+            ((c + 1) * pw).min(self.width),
+        )
     }
 }
 
@@ -55,13 +70,23 @@ pub enum Layout {
 impl Layout {
     /// The default observation of an env with a sensor panel, one segment per panel group.
     pub fn of_env(env: &dyn Env) -> Layout {
-        let mut groups: Vec<(usize, usize)> =
-            env.sensor_panel().iter().enumerate().filter_map(|(i, g)| g.obs_offset.map(|o| (o, i))).collect();
+        let mut groups: Vec<(usize, usize)> = env
+            .sensor_panel()
+            .iter()
+            .enumerate()
+            .filter_map(|(i, g)| g.obs_offset.map(|o| (o, i)))
+            .collect();
         groups.sort();
         if groups.is_empty() {
             return match env.observation_space() {
-                Space::Box(b) if b.shape.len() == 3 => Layout::Image(ImageLayout::new(b.shape[0], b.shape[1], b.shape[2], (4, 4))),
-                s => Layout::Vector(vec![Segment { name: "obs".into(), dim: s.flat_dim(), origin: "observation".into() }]),
+                Space::Box(b) if b.shape.len() == 3 => {
+                    Layout::Image(ImageLayout::new(b.shape[0], b.shape[1], b.shape[2], (4, 4)))
+                }
+                s => Layout::Vector(vec![Segment {
+                    name: "obs".into(),
+                    dim: s.flat_dim(),
+                    origin: "observation".into(),
+                }]),
             };
         }
         Layout::Vector(
@@ -69,7 +94,11 @@ impl Layout {
                 .into_iter()
                 .map(|(_, i)| {
                     let g = &env.sensor_panel()[i];
-                    Segment { name: g.name.clone(), dim: g.dim, origin: g.source.clone() }
+                    Segment {
+                        name: g.name.clone(),
+                        dim: g.dim,
+                        origin: g.source.clone(),
+                    }
                 })
                 .collect(),
         )
@@ -107,7 +136,12 @@ impl Layout {
     pub fn space(&self) -> Space {
         match self {
             Layout::Vector(_) => Space::Box(serl_envs::BoxSpace::unbounded(self.dim())),
-            Layout::Image(i) => Space::Box(serl_envs::BoxSpace::uniform(0.0, 255.0, vec![i.height, i.width, i.channels], serl_envs::DType::U8)),
+            Layout::Image(i) => Space::Box(serl_envs::BoxSpace::uniform(
+                0.0,
+                255.0,
+                vec![i.height, i.width, i.channels],
+                serl_envs::DType::U8,
+            )),
         }
     }
 }
@@ -116,17 +150,32 @@ impl std::fmt::Display for Layout {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Layout::Vector(segs) => {
-                writeln!(f, "vector of {} values in {} segments:", self.dim(), segs.len())?;
+                writeln!(
+                    f,
+                    "vector of {} values in {} segments:",
+                    self.dim(),
+                    segs.len()
+                )?;
                 let mut off = 0;
                 for s in segs {
-                    writeln!(f, "  [{off:>3}..{:>3}) {:<24} {}", off + s.dim, s.name, s.origin)?;
+                    writeln!(
+                        f,
+                        "  [{off:>3}..{:>3}) {:<24} {}",
+                        off + s.dim,
+                        s.name,
+                        s.origin
+                    )?;
                     off += s.dim;
                 }
                 Ok(())
             }
             Layout::Image(i) => {
                 let hidden = i.hidden.iter().filter(|h| **h).count();
-                writeln!(f, "image {}x{}x{}, {}x{} patches ({hidden} hidden)", i.height, i.width, i.channels, i.grid.0, i.grid.1)?;
+                writeln!(
+                    f,
+                    "image {}x{}x{}, {}x{} patches ({hidden} hidden)",
+                    i.height, i.width, i.channels, i.grid.0, i.grid.1
+                )?;
                 for h in &i.history {
                     writeln!(f, "  {h}")?;
                 }

@@ -18,10 +18,10 @@ pub mod schedule;
 pub mod stage;
 pub mod vector;
 
+pub use dataset::Dataset;
 pub use error::{EvoError, Result};
 pub use evolution::{Context, Evolution};
 pub use layout::{ImageLayout, Layout, Segment};
-pub use dataset::Dataset;
 pub use schedule::{Chain, OpSpec, Schedule};
 pub use serl_envs as envs;
 pub use stage::StagedEnv;

@@ -30,8 +30,12 @@
 use crate::error::{EvoError, Result};
 use crate::evolution::Evolution;
 use crate::layout::Layout;
-use crate::pixel::{Distractors, ImageRotate, MapMode, PatchMask, PatchReveal, PatchSelect, PixelLinearMap};
-use crate::vector::{AddSensors, LinearMap, OfficialPhysics, PairMode, RemoveSensors, Rotate, UnitScale};
+use crate::pixel::{
+    Distractors, ImageRotate, MapMode, PatchMask, PatchReveal, PatchSelect, PixelLinearMap,
+};
+use crate::vector::{
+    AddSensors, LinearMap, OfficialPhysics, PairMode, RemoveSensors, Rotate, UnitScale,
+};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -161,24 +165,66 @@ fn default_speed() -> f64 {
 
 /// Every operator kind with a one-line description (`serl-bench list evolutions`).
 pub const OPERATORS: &[(&str, &str)] = &[
-    ("remove-sensors", "drop named sensor groups (a sensor wears out); vector"),
-    ("add-sensors", "append sensor-panel groups read from the true state (a new sensor); vector"),
-    ("rotate", "rotate physical (or consecutive) planes by ±(30±5)°, drawn once per stage; vector"),
-    ("linear-map", "s' = A s + b + ε with a seeded well-conditioned A and per-step Gaussian noise; vector"),
-    ("unit-scale", "per-group scale factors (unit changes); vector"),
-    ("official-physics", "the public code's stage k: raw observation × c_k with a fixed rotation; vector"),
-    ("patch-mask", "hide patches of a grid over the frame (pixel sensors wear out); pixels"),
-    ("patch-reveal", "show hidden patches again, from the true frame (new pixel sensors); pixels"),
-    ("distractors", "moving squares drawn over the frame, seeded trajectories; pixels"),
-    ("image-rotate", "rotate the frame by ±(30±5)° with bilinear interpolation; pixels"),
-    ("pixel-linear-map", "y = clip(g x + b + ε) per pixel or per patch, per-step noise; pixels"),
+    (
+        "remove-sensors",
+        "drop named sensor groups (a sensor wears out); vector",
+    ),
+    (
+        "add-sensors",
+        "append sensor-panel groups read from the true state (a new sensor); vector",
+    ),
+    (
+        "rotate",
+        "rotate physical (or consecutive) planes by ±(30±5)°, drawn once per stage; vector",
+    ),
+    (
+        "linear-map",
+        "s' = A s + b + ε with a seeded well-conditioned A and per-step Gaussian noise; vector",
+    ),
+    (
+        "unit-scale",
+        "per-group scale factors (unit changes); vector",
+    ),
+    (
+        "official-physics",
+        "the public code's stage k: raw observation × c_k with a fixed rotation; vector",
+    ),
+    (
+        "patch-mask",
+        "hide patches of a grid over the frame (pixel sensors wear out); pixels",
+    ),
+    (
+        "patch-reveal",
+        "show hidden patches again, from the true frame (new pixel sensors); pixels",
+    ),
+    (
+        "distractors",
+        "moving squares drawn over the frame, seeded trajectories; pixels",
+    ),
+    (
+        "image-rotate",
+        "rotate the frame by ±(30±5)° with bilinear interpolation; pixels",
+    ),
+    (
+        "pixel-linear-map",
+        "y = clip(g x + b + ε) per pixel or per patch, per-step noise; pixels",
+    ),
 ];
 
 /// The built-in schedules with a one-line description.
 pub const SCHEDULES: &[(&str, &str)] = &[
-    ("paper", "Table 2: remove → rotate +(30±5)° → add → rotate −(30±5)° → linear map w/ noise (pixels: remove patches → distractors → rotate → add patches → linear map)"),
-    ("paper-15", "15 stages: paper, then 5 × (rotate ±(30±5)° on consecutive planes → linear map w/ noise)"),
-    ("official", "the authors' public code: stage k scales the raw observation by 3.281…15.281 and rotates one plane by 0/30/30/60/60°"),
+    (
+        "paper",
+        "Table 2: remove → rotate +(30±5)° → add → rotate −(30±5)° → linear map w/ noise (pixels: remove patches → distractors → rotate → add patches → linear map)",
+    ),
+    (
+        "paper-15",
+        "15 stages: paper, then 5 × (rotate ±(30±5)° on consecutive planes → linear map w/ noise)",
+    ),
+    (
+        "official",
+        "the authors' public code: stage k scales the raw observation by 3.281…15.281 and rotates one plane by 0/30/30/60/60°",
+    ),
 ];
 
 /// A named list of operators.
@@ -195,10 +241,22 @@ pub struct Schedule {
 /// joint's encoder by a body sensor (position and com velocity) elsewhere on the leg.
 pub fn paper_sensors(task: &str) -> Option<(Vec<&'static str>, Vec<&'static str>)> {
     Some(match task {
-        "Hopper-v5" => (vec!["qpos/foot_joint", "qvel/foot_joint"], vec!["xpos/foot", "cvel/foot"]),
-        "HalfCheetah-v5" => (vec!["qpos/bshin", "qvel/bshin"], vec!["xpos/fshin", "cvel/fshin"]),
-        "Walker2d-v5" => (vec!["qpos/leg_left_joint", "qvel/leg_left_joint"], vec!["xpos/leg_left", "cvel/leg_left"]),
-        "Ant-v5" => (vec!["qpos/hip_4", "qvel/hip_4"], vec!["xpos/aux_4", "cvel/aux_4"]),
+        "Hopper-v5" => (
+            vec!["qpos/foot_joint", "qvel/foot_joint"],
+            vec!["xpos/foot", "cvel/foot"],
+        ),
+        "HalfCheetah-v5" => (
+            vec!["qpos/bshin", "qvel/bshin"],
+            vec!["xpos/fshin", "cvel/fshin"],
+        ),
+        "Walker2d-v5" => (
+            vec!["qpos/leg_left_joint", "qvel/leg_left_joint"],
+            vec!["xpos/leg_left", "cvel/leg_left"],
+        ),
+        "Ant-v5" => (
+            vec!["qpos/hip_4", "qvel/hip_4"],
+            vec!["xpos/aux_4", "cvel/aux_4"],
+        ),
         _ => return None,
     })
 }
@@ -208,11 +266,20 @@ fn strings(v: &[&str]) -> Vec<String> {
 }
 
 fn rotate(sign: f64, pairs: PairMode) -> OpSpec {
-    OpSpec::Rotate { angle_deg: 30.0, jitter_deg: 5.0, sign, pairs }
+    OpSpec::Rotate {
+        angle_deg: 30.0,
+        jitter_deg: 5.0,
+        sign,
+        pairs,
+    }
 }
 
 fn linear() -> OpSpec {
-    OpSpec::LinearMap { out_dim: None, noise_std: d_noise(), cond_max: d_cond() }
+    OpSpec::LinearMap {
+        out_dim: None,
+        noise_std: d_noise(),
+        cond_max: d_cond(),
+    }
 }
 
 impl Schedule {
@@ -222,49 +289,98 @@ impl Schedule {
         let task = env.id();
         let need = |kind: &str| EvoError::Invalid {
             op: "schedule",
-            message: format!("the `{kind}` schedule has no sensor choice for {task}; write a schedule file (see `serl-bench list evolutions`)"),
+            message: format!(
+                "the `{kind}` schedule has no sensor choice for {task}; write a schedule file (see `serl-bench list evolutions`)"
+            ),
         };
         match name {
             "paper" | "paper-15" if pixel => {
                 let mut s = vec![
-                    OpSpec::PatchMask { patches: PatchSpec::Count(4), grid: d_grid() },
-                    OpSpec::Distractors { count: default_count(), size: default_size(), speed: default_speed() },
-                    OpSpec::ImageRotate { angle_deg: 30.0, jitter_deg: 5.0, sign: 1.0 },
-                    OpSpec::PatchReveal { patches: PatchSpec::Count(2) },
-                    OpSpec::PixelLinearMap { per_patch: false, gain: d_gain(), bias: d_bias(), noise_std: d_pixel_noise() },
+                    OpSpec::PatchMask {
+                        patches: PatchSpec::Count(4),
+                        grid: d_grid(),
+                    },
+                    OpSpec::Distractors {
+                        count: default_count(),
+                        size: default_size(),
+                        speed: default_speed(),
+                    },
+                    OpSpec::ImageRotate {
+                        angle_deg: 30.0,
+                        jitter_deg: 5.0,
+                        sign: 1.0,
+                    },
+                    OpSpec::PatchReveal {
+                        patches: PatchSpec::Count(2),
+                    },
+                    OpSpec::PixelLinearMap {
+                        per_patch: false,
+                        gain: d_gain(),
+                        bias: d_bias(),
+                        noise_std: d_pixel_noise(),
+                    },
                 ];
                 if name == "paper-15" {
                     for k in 0..5 {
-                        s.push(OpSpec::ImageRotate { angle_deg: 30.0, jitter_deg: 5.0, sign: if k % 2 == 0 { -1.0 } else { 1.0 } });
-                        s.push(OpSpec::PixelLinearMap { per_patch: true, gain: (0.9, 1.1), bias: (-5.0, 5.0), noise_std: 1.0 });
+                        s.push(OpSpec::ImageRotate {
+                            angle_deg: 30.0,
+                            jitter_deg: 5.0,
+                            sign: if k % 2 == 0 { -1.0 } else { 1.0 },
+                        });
+                        s.push(OpSpec::PixelLinearMap {
+                            per_patch: true,
+                            gain: (0.9, 1.1),
+                            bias: (-5.0, 5.0),
+                            noise_std: 1.0,
+                        });
                     }
                 }
-                Ok(Schedule { name: name.into(), stages: s })
+                Ok(Schedule {
+                    name: name.into(),
+                    stages: s,
+                })
             }
             "paper" | "paper-15" => {
                 let (remove, add) = paper_sensors(task).ok_or_else(|| need(name))?;
                 let mut s = vec![
-                    OpSpec::RemoveSensors { sensors: strings(&remove) },
+                    OpSpec::RemoveSensors {
+                        sensors: strings(&remove),
+                    },
                     rotate(1.0, PairMode::Physical),
-                    OpSpec::AddSensors { sensors: strings(&add) },
+                    OpSpec::AddSensors {
+                        sensors: strings(&add),
+                    },
                     rotate(-1.0, PairMode::Physical),
                     linear(),
                 ];
                 if name == "paper-15" {
                     for k in 0..5 {
-                        s.push(rotate(if k % 2 == 0 { 1.0 } else { -1.0 }, PairMode::Consecutive));
+                        s.push(rotate(
+                            if k % 2 == 0 { 1.0 } else { -1.0 },
+                            PairMode::Consecutive,
+                        ));
                         s.push(linear());
                     }
                 }
-                Ok(Schedule { name: name.into(), stages: s })
+                Ok(Schedule {
+                    name: name.into(),
+                    stages: s,
+                })
             }
             "official" => {
                 if crate::vector::official::planes(task).is_none() {
                     return Err(need(name));
                 }
-                Ok(Schedule { name: name.into(), stages: (1..=5).map(|stage| OpSpec::OfficialPhysics { stage }).collect() })
+                Ok(Schedule {
+                    name: name.into(),
+                    stages: (1..=5)
+                        .map(|stage| OpSpec::OfficialPhysics { stage })
+                        .collect(),
+                })
             }
-            _ if name.ends_with(".toml") || Path::new(name).is_file() => Schedule::from_file(Path::new(name)),
+            _ if name.ends_with(".toml") || Path::new(name).is_file() => {
+                Schedule::from_file(Path::new(name))
+            }
             _ => Err(EvoError::UnknownSchedule {
                 name: name.into(),
                 suggestion: serl_envs::error::closest(name, SCHEDULES.iter().map(|(n, _)| *n)),
@@ -275,19 +391,30 @@ impl Schedule {
 
     /// Reads a TOML schedule file.
     pub fn from_file(path: &Path) -> Result<Schedule> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| EvoError::ScheduleFile { path: path.display().to_string(), message: format!("cannot read: {e}") })?;
+        let text = std::fs::read_to_string(path).map_err(|e| EvoError::ScheduleFile {
+            path: path.display().to_string(),
+            message: format!("cannot read: {e}"),
+        })?;
         Schedule::from_toml(&text).map_err(|e| match e {
-            EvoError::ScheduleFile { message, .. } => EvoError::ScheduleFile { path: path.display().to_string(), message },
+            EvoError::ScheduleFile { message, .. } => EvoError::ScheduleFile {
+                path: path.display().to_string(),
+                message,
+            },
             e => e,
         })
     }
 
     /// Parses a TOML schedule.
     pub fn from_toml(text: &str) -> Result<Schedule> {
-        let s: Schedule = toml::from_str(text).map_err(|e| EvoError::ScheduleFile { path: "<text>".into(), message: e.to_string() })?;
+        let s: Schedule = toml::from_str(text).map_err(|e| EvoError::ScheduleFile {
+            path: "<text>".into(),
+            message: e.to_string(),
+        })?;
         if s.stages.is_empty() {
-            return Err(EvoError::ScheduleFile { path: "<text>".into(), message: "a schedule needs at least one [[stage]]".into() });
+            return Err(EvoError::ScheduleFile {
+                path: "<text>".into(),
+                message: "a schedule needs at least one [[stage]]".into(),
+            });
         }
         Ok(s)
     }
@@ -303,16 +430,25 @@ impl Schedule {
         let mut layouts = vec![raw.clone()];
         let mut ops: Vec<Box<dyn Evolution>> = Vec::new();
         for (k, spec) in self.stages.iter().enumerate() {
-            let mut rng = StdRng::seed_from_u64(seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(k as u64 + 1)));
+            let mut rng =
+                StdRng::seed_from_u64(seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(k as u64 + 1)));
             let input = layouts.last().expect("stage 0 layout").clone();
             let op = build_op(spec, &input, &raw, env, &mut rng).map_err(|e| match e {
-                EvoError::Invalid { op, message } => EvoError::Invalid { op, message: format!("stage {} of `{}`: {message}", k + 1, self.name) },
+                EvoError::Invalid { op, message } => EvoError::Invalid {
+                    op,
+                    message: format!("stage {} of `{}`: {message}", k + 1, self.name),
+                },
                 e => e,
             })?;
             layouts.push(op.output().clone());
             ops.push(op);
         }
-        Ok(Chain { name: self.name.clone(), layouts, ops, seed })
+        Ok(Chain {
+            name: self.name.clone(),
+            layouts,
+            ops,
+            seed,
+        })
     }
 }
 
@@ -323,14 +459,40 @@ fn patches(spec: &PatchSpec) -> PatchSelect {
     }
 }
 
-fn build_op(spec: &OpSpec, input: &Layout, raw: &Layout, env: &dyn Env, rng: &mut StdRng) -> Result<Box<dyn Evolution>> {
+fn build_op(
+    spec: &OpSpec,
+    input: &Layout,
+    raw: &Layout,
+    env: &dyn Env,
+    rng: &mut StdRng,
+) -> Result<Box<dyn Evolution>> {
     Ok(match spec {
         OpSpec::RemoveSensors { sensors } => Box::new(RemoveSensors::new(input, sensors)?),
-        OpSpec::AddSensors { sensors } => Box::new(AddSensors::new(input, env.sensor_panel(), sensors)?),
-        OpSpec::Rotate { angle_deg, jitter_deg, sign, pairs } => Box::new(Rotate::new(input, *angle_deg, *jitter_deg, *sign, pairs, rng)?),
-        OpSpec::LinearMap { out_dim, noise_std, cond_max } => Box::new(LinearMap::new(input, *out_dim, *noise_std, *cond_max, rng)?),
+        OpSpec::AddSensors { sensors } => {
+            Box::new(AddSensors::new(input, env.sensor_panel(), sensors)?)
+        }
+        OpSpec::Rotate {
+            angle_deg,
+            jitter_deg,
+            sign,
+            pairs,
+        } => Box::new(Rotate::new(
+            input,
+            *angle_deg,
+            *jitter_deg,
+            *sign,
+            pairs,
+            rng,
+        )?),
+        OpSpec::LinearMap {
+            out_dim,
+            noise_std,
+            cond_max,
+        } => Box::new(LinearMap::new(input, *out_dim, *noise_std, *cond_max, rng)?),
         OpSpec::UnitScale { scales } => Box::new(UnitScale::new(input, scales)?),
-        OpSpec::OfficialPhysics { stage } => Box::new(OfficialPhysics::new(input, raw, env.id(), *stage)?),
+        OpSpec::OfficialPhysics { stage } => {
+            Box::new(OfficialPhysics::new(input, raw, env.id(), *stage)?)
+        }
         OpSpec::PatchMask { patches: p, grid } => {
             let input = match input {
                 Layout::Image(l) if l.history.is_empty() && l.grid != *grid => {
@@ -344,11 +506,34 @@ fn build_op(spec: &OpSpec, input: &Layout, raw: &Layout, env: &dyn Env, rng: &mu
             Box::new(PatchMask::new(&input, patches(p), rng)?)
         }
         OpSpec::PatchReveal { patches: p } => Box::new(PatchReveal::new(input, patches(p), rng)?),
-        OpSpec::Distractors { count, size, speed } => Box::new(Distractors::new(input, *count, *size, *speed, rng)?),
-        OpSpec::ImageRotate { angle_deg, jitter_deg, sign } => Box::new(ImageRotate::new(input, *angle_deg, *jitter_deg, *sign, rng)?),
-        OpSpec::PixelLinearMap { per_patch, gain, bias, noise_std } => {
-            let mode = if *per_patch { MapMode::PerPatch } else { MapMode::PerPixel };
-            Box::new(PixelLinearMap::new(input, mode, *gain, *bias, *noise_std, rng)?)
+        OpSpec::Distractors { count, size, speed } => {
+            Box::new(Distractors::new(input, *count, *size, *speed, rng)?)
+        }
+        OpSpec::ImageRotate {
+            angle_deg,
+            jitter_deg,
+            sign,
+        } => Box::new(ImageRotate::new(
+            input,
+            *angle_deg,
+            *jitter_deg,
+            *sign,
+            rng,
+        )?),
+        OpSpec::PixelLinearMap {
+            per_patch,
+            gain,
+            bias,
+            noise_std,
+        } => {
+            let mode = if *per_patch {
+                MapMode::PerPatch
+            } else {
+                MapMode::PerPixel
+            };
+            Box::new(PixelLinearMap::new(
+                input, mode, *gain, *bias, *noise_std, rng,
+            )?)
         }
     })
 }
@@ -371,6 +556,9 @@ impl Chain {
     }
     /// The layout of S_n.
     pub fn layout(&self, stage: usize) -> Result<&Layout> {
-        self.layouts.get(stage).ok_or(EvoError::NoSuchStage { stage, last: self.ops.len() })
+        self.layouts.get(stage).ok_or(EvoError::NoSuchStage {
+            stage,
+            last: self.ops.len(),
+        })
     }
 }

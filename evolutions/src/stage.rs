@@ -37,10 +37,26 @@ impl StagedEnv {
     pub fn new(env: Box<dyn Env>, chain: Chain, stage: usize, seed: u64) -> Result<Self> {
         let space = chain.layout(stage)?.space();
         let rngs = Self::fresh_rngs(chain.len(), seed);
-        Ok(Self { env, chain, stage, overlap: false, rngs, obs: Vec::new(), space, seed })
+        Ok(Self {
+            env,
+            chain,
+            stage,
+            overlap: false,
+            rngs,
+            obs: Vec::new(),
+            space,
+            seed,
+        })
     }
     fn fresh_rngs(n: usize, seed: u64) -> Vec<StdRng> {
-        (0..n).map(|k| StdRng::seed_from_u64(seed.wrapping_mul(0x2545_F491_4F6C_DD1D).wrapping_add(k as u64 + 1))).collect()
+        (0..n)
+            .map(|k| {
+                StdRng::seed_from_u64(
+                    seed.wrapping_mul(0x2545_F491_4F6C_DD1D)
+                        .wrapping_add(k as u64 + 1),
+                )
+            })
+            .collect()
     }
     pub fn stage(&self) -> usize {
         self.stage
@@ -57,7 +73,10 @@ impl StagedEnv {
     /// Turns the overlap period on or off: while on, [`paired`](Self::paired) gives (s_n, s_{n+1}).
     pub fn set_overlap(&mut self, on: bool) -> Result<()> {
         if on && self.stage >= self.chain.len() {
-            return Err(EvoError::NoSuchStage { stage: self.stage + 1, last: self.chain.len() });
+            return Err(EvoError::NoSuchStage {
+                stage: self.stage + 1,
+                last: self.chain.len(),
+            });
         }
         self.overlap = on;
         Ok(())
@@ -73,7 +92,11 @@ impl StagedEnv {
     }
     /// (s_n, s_{n+1}) of the last reset or step, during the overlap period.
     pub fn paired(&self) -> Option<(&Obs, &Obs)> {
-        if self.overlap { Some((&self.obs[self.stage], &self.obs[self.stage + 1])) } else { None }
+        if self.overlap {
+            Some((&self.obs[self.stage], &self.obs[self.stage + 1]))
+        } else {
+            None
+        }
     }
     /// s_k of the last reset or step, for every k computed (0..=n, or n+1 during the overlap).
     pub fn stage_obs(&self, k: usize) -> Option<&Obs> {
@@ -85,7 +108,10 @@ impl StagedEnv {
         self.obs.clear();
         self.obs.push(raw);
         for k in 0..top {
-            let ctx = Context { env: self.env.as_ref(), raw: &self.obs[0] };
+            let ctx = Context {
+                env: self.env.as_ref(),
+                raw: &self.obs[0],
+            };
             let next = self.chain.ops[k].apply(&self.obs[k], ctx, &mut self.rngs[k])?;
             self.obs.push(next);
         }

@@ -49,8 +49,21 @@ pub fn run(cmd: DataCommand) -> Result<()> {
         DataCommand::Collect(a) => collect(&a),
         DataCommand::Info { file } => {
             let d = Dataset::load(&file)?;
-            println!("{}: {} transitions, {} episodes (mean return {:.2})", file.display(), d.len(), d.episode_returns.len(), d.mean_return());
-            println!("env {}, schedule `{}` (seed {}), stage {} → {}", d.meta.env, d.meta.schedule, d.meta.schedule_seed, d.meta.stage, d.meta.stage + 1);
+            println!(
+                "{}: {} transitions, {} episodes (mean return {:.2})",
+                file.display(),
+                d.len(),
+                d.episode_returns.len(),
+                d.mean_return()
+            );
+            println!(
+                "env {}, schedule `{}` (seed {}), stage {} → {}",
+                d.meta.env,
+                d.meta.schedule,
+                d.meta.schedule_seed,
+                d.meta.stage,
+                d.meta.stage + 1
+            );
             print!("s_n: {}", d.meta.layout);
             print!("s_n+1: {}", d.meta.next_layout);
             Ok(())
@@ -70,7 +83,9 @@ fn collect(a: &CollectArgs) -> Result<()> {
     let space = env.action_space().clone();
     let mut rng = StdRng::seed_from_u64(a.seed ^ 0x5EED);
     let t0 = std::time::Instant::now();
-    let d = Dataset::collect(&mut env, a.trajectories, a.seed, &mut |_| space.sample_action(&mut rng))?;
+    let d = Dataset::collect(&mut env, a.trajectories, a.seed, &mut |_| {
+        space.sample_action(&mut rng)
+    })?;
     d.save(&a.out)?;
     println!(
         "wrote {}: {} transitions from {} episodes (mean return {:.2}), stage {} ({} values) → {} ({} values), in {:.2} s",

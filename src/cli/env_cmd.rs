@@ -184,7 +184,12 @@ fn info(a: &InfoArgs) -> Result<()> {
 }
 
 /// The env at `stage` of `schedule` (built with `seed`).
-pub fn staged(env: Box<dyn Env>, schedule: &str, stage: usize, seed: u64) -> Result<serl_evolutions::StagedEnv> {
+pub fn staged(
+    env: Box<dyn Env>,
+    schedule: &str,
+    stage: usize,
+    seed: u64,
+) -> Result<serl_evolutions::StagedEnv> {
     let sched = serl_evolutions::Schedule::named(schedule, env.as_ref())?;
     let chain = sched.build(env.as_ref(), seed)?;
     Ok(serl_evolutions::StagedEnv::new(env, chain, stage, seed)?)
@@ -195,7 +200,12 @@ fn describe(a: &DescribeArgs) -> Result<()> {
     let id = env.id().to_string();
     let sched = serl_evolutions::Schedule::named(&a.schedule, env.as_ref())?;
     let chain = sched.build(env.as_ref(), a.seed)?;
-    println!("{id} under schedule `{}` (seed {}), {} evolutions", chain.name, a.seed, chain.len());
+    println!(
+        "{id} under schedule `{}` (seed {}), {} evolutions",
+        chain.name,
+        a.seed,
+        chain.len()
+    );
     for (n, layout) in chain.layouts.iter().enumerate() {
         if n == 0 {
             println!("\nstage 0: the task's own observation");

@@ -59,8 +59,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Env(cmd) => env_cmd::run(cmd),
         Command::Data(cmd) => data_cmd::run(cmd),
-        Command::List { what: ListWhat::Envs } => env_cmd::run(env_cmd::EnvCommand::List),
-        Command::List { what: ListWhat::Evolutions } => {
+        Command::List {
+            what: ListWhat::Envs,
+        } => env_cmd::run(env_cmd::EnvCommand::List),
+        Command::List {
+            what: ListWhat::Evolutions,
+        } => {
             println!("operators (use in a schedule file as `op = \"<name>\"`):");
             for (n, d) in serl_evolutions::schedule::OPERATORS {
                 println!("  {n:<18} {d}");

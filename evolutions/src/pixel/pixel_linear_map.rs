@@ -197,7 +197,9 @@ impl Evolution for PixelLinearMap {
     }
     fn apply(&mut self, x: &Obs, _ctx: Context<'_>, rng: &mut StdRng) -> Result<Obs> {
         let img = image(Self::KIND, x, &self.input)?;
-        let map = |v: f64| v.round().clamp(0.0, 255.0) as u8;
+        // round(v) clamped to [0, 255]; `+ 0.5` and truncation instead of `f64::round`, which is a
+        // library call on baseline x86-64 (a NaN would give 0).
+        let map = |v: f64| (v.clamp(0.0, 255.0) + 0.5) as u8;
         let values = img.data.iter().zip(self.gain.iter().zip(&self.bias));
         let data: Vec<u8> = if self.noise_std == 0.0 {
             values

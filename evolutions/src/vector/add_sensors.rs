@@ -25,24 +25,44 @@ impl AddSensors {
     pub fn new(input: &Layout, panel: &[SensorGroup], sensors: &[String]) -> Result<Self> {
         vector_only(Self::KIND, input)?;
         if sensors.is_empty() {
-            return Err(EvoError::Invalid { op: Self::KIND, message: "name at least one sensor to add".into() });
+            return Err(EvoError::Invalid {
+                op: Self::KIND,
+                message: "name at least one sensor to add".into(),
+            });
         }
         let mut segs = input.segments().to_vec();
         let mut groups = Vec::new();
         for s in sensors {
             let Some(i) = panel.iter().position(|g| &g.name == s) else {
-                return Err(unknown(Self::KIND, s, panel.iter().map(|g| g.name.clone()).collect(), "the task's sensor panel has"));
+                return Err(unknown(
+                    Self::KIND,
+                    s,
+                    panel.iter().map(|g| g.name.clone()).collect(),
+                    "the task's sensor panel has",
+                ));
             };
             if input.find(s).is_some() || groups.contains(&i) {
                 return Err(EvoError::Invalid {
                     op: Self::KIND,
-                    message: format!("sensor `{s}` is already observed at this stage: {}", names(input).join(", ")),
+                    message: format!(
+                        "sensor `{s}` is already observed at this stage: {}",
+                        names(input).join(", ")
+                    ),
                 });
             }
             groups.push(i);
-            segs.push(Segment { name: s.clone(), dim: panel[i].dim, origin: format!("new sensor: {}", panel[i].source) });
+            segs.push(Segment {
+                name: s.clone(),
+                dim: panel[i].dim,
+                origin: format!("new sensor: {}", panel[i].source),
+            });
         }
-        Ok(Self { input: input.clone(), output: Layout::Vector(segs), groups, added: sensors.to_vec() })
+        Ok(Self {
+            input: input.clone(),
+            output: Layout::Vector(segs),
+            groups,
+            added: sensors.to_vec(),
+        })
     }
 }
 
@@ -51,7 +71,12 @@ impl Evolution for AddSensors {
         Self::KIND
     }
     fn describe(&self) -> String {
-        format!("add sensors {} ({} → {} values)", self.added.join(", "), self.input.dim(), self.output.dim())
+        format!(
+            "add sensors {} ({} → {} values)",
+            self.added.join(", "),
+            self.input.dim(),
+            self.output.dim()
+        )
     }
     fn input(&self) -> &Layout {
         &self.input

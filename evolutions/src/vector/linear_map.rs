@@ -27,28 +27,46 @@ pub struct LinearMap {
 }
 
 fn gaussian(rng: &mut StdRng, r: usize, c: usize) -> DMatrix<f64> {
-    DMatrix::from_fn(r, c, |_, _| <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng))
+    DMatrix::from_fn(r, c, |_, _| {
+        <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng)
+    })
 }
 
 impl LinearMap {
     const KIND: &'static str = "linear-map";
 
     /// `out_dim` None keeps the dimension; `cond_max` ≥ 1 bounds the condition number.
-    pub fn new(input: &Layout, out_dim: Option<usize>, noise_std: f64, cond_max: f64, rng: &mut StdRng) -> Result<Self> {
+    pub fn new(
+        input: &Layout,
+        out_dim: Option<usize>,
+        noise_std: f64,
+        cond_max: f64,
+        rng: &mut StdRng,
+    ) -> Result<Self> {
         vector_only(Self::KIND, input)?;
         let d = input.dim();
         let m = out_dim.unwrap_or(d);
         if m == 0 || d == 0 {
-            return Err(EvoError::Invalid { op: Self::KIND, message: "input and output must have at least one value".into() });
+            return Err(EvoError::Invalid {
+                op: Self::KIND,
+                message: "input and output must have at least one value".into(),
+            });
         }
-        if !(noise_std.is_finite() && noise_std >= 0.0) || !(cond_max.is_finite() && cond_max >= 1.0) {
-            return Err(EvoError::Invalid { op: Self::KIND, message: format!("noise_std {noise_std} must be ≥ 0 and cond_max {cond_max} ≥ 1") });
+        let valid =
+            noise_std.is_finite() && noise_std >= 0.0 && cond_max.is_finite() && cond_max >= 1.0;
+        if !valid {
+            return Err(EvoError::Invalid {
+                op: Self::KIND,
+                message: format!("noise_std {noise_std} must be ≥ 0 and cond_max {cond_max} ≥ 1"),
+            });
         }
         let k = m.min(d);
         let u = gaussian(rng, m, k).qr().q();
         let v = gaussian(rng, d, k).qr().q();
         let (lo, hi) = (1.0f64.ln(), cond_max.ln());
-        let mut sv: Vec<f64> = (0..k).map(|_| (lo + (hi - lo) * rng.random::<f64>()).exp()).collect();
+        let mut sv: Vec<f64> = (0..k)
+            .map(|_| (lo + (hi - lo) * rng.random::<f64>()).exp())
+            .collect();
         if k >= 2 {
             // Pin the extremes so the condition number is exactly what is reported.
             sv[0] = cond_max;
@@ -56,15 +74,34 @@ impl LinearMap {
         }
         let sigma = DMatrix::from_diagonal(&DVector::from_vec(sv.clone()));
         let a = &u * sigma * v.transpose();
-        let b = DVector::from_fn(m, |_, _| 0.1 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng));
-        let cond = sv.iter().cloned().fold(f64::MIN, f64::max) / sv.iter().cloned().fold(f64::MAX, f64::min);
-        let pinv = a.clone().pseudo_inverse(1e-12).map_err(|e| EvoError::Invalid { op: Self::KIND, message: e.to_string() })?;
+        let b = DVector::from_fn(m, |_, _| {
+            0.1 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng)
+        });
+        let cond = sv.iter().cloned().fold(f64::MIN, f64::max)
+            / sv.iter().cloned().fold(f64::MAX, f64::min);
+        let pinv = a
+            .clone()
+            .pseudo_inverse(1e-12)
+            .map_err(|e| EvoError::Invalid {
+                op: Self::KIND,
+                message: e.to_string(),
+            })?;
         let output = Layout::Vector(vec![Segment {
             name: "linear_map".into(),
             dim: m,
-            origin: format!("A·s + b + ε over all {d} values (A {m}×{d}, cond {cond:.2}, σ {noise_std})"),
+            origin: format!(
+                "A·s + b + ε over all {d} values (A {m}×{d}, cond {cond:.2}, σ {noise_std})"
+            ),
         }]);
-        Ok(Self { input: input.clone(), output, a, b, noise_std, cond, pinv })
+        Ok(Self {
+            input: input.clone(),
+            output,
+            a,
+            b,
+            noise_std,
+            cond,
+            pinv,
+        })
     }
     /// Condition number of A.
     pub fn condition_number(&self) -> f64 {
@@ -85,7 +122,13 @@ impl Evolution for LinearMap {
         Self::KIND
     }
     fn describe(&self) -> String {
-        format!("linear map {}→{} values, condition number {:.2}, noise σ = {}", self.input.dim(), self.output.dim(), self.cond, self.noise_std)
+        format!(
+            "linear map {}→{} values, condition number {:.2}, noise σ = {}",
+            self.input.dim(),
+            self.output.dim(),
+            self.cond,
+            self.noise_std
+        )
     }
     fn input(&self) -> &Layout {
         &self.input
@@ -103,7 +146,8 @@ impl Evolution for LinearMap {
                 acc += self.a[(r, c)] * x;
             }
             if self.noise_std > 0.0 {
-                acc += self.noise_std * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng);
+                acc += self.noise_std
+                    * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng);
             }
             out.push(acc);
         }

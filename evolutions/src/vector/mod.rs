@@ -19,9 +19,20 @@ use crate::error::EvoError;
 use crate::layout::Layout;
 
 /// A typed "unknown sensor" error listing what the layout has.
-pub(crate) fn unknown(op: &'static str, name: &str, known: Vec<String>, what: &'static str) -> EvoError {
+pub(crate) fn unknown(
+    op: &'static str,
+    name: &str,
+    known: Vec<String>,
+    what: &'static str,
+) -> EvoError {
     let suggestion = serl_envs::error::closest(name, known.iter().map(String::as_str));
-    EvoError::UnknownSensor { op, name: name.to_string(), suggestion, what, known }
+    EvoError::UnknownSensor {
+        op,
+        name: name.to_string(),
+        suggestion,
+        what,
+        known,
+    }
 }
 
 pub(crate) fn names(layout: &Layout) -> Vec<String> {
@@ -31,6 +42,10 @@ pub(crate) fn names(layout: &Layout) -> Vec<String> {
 pub(crate) fn vector_only(op: &'static str, input: &Layout) -> Result<(), EvoError> {
     match input {
         Layout::Vector(_) => Ok(()),
-        Layout::Image(_) => Err(EvoError::ObsKind { op, expected: "vector", got: "image" }),
+        Layout::Image(_) => Err(EvoError::ObsKind {
+            op,
+            expected: "vector",
+            got: "image",
+        }),
     }
 }

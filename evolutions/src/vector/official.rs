@@ -42,7 +42,10 @@ impl OfficialPhysics {
     /// `raw` is the stage-0 layout, `input` the layout of the stage before, `stage` in 1..=5.
     pub fn new(input: &Layout, raw: &Layout, task: &str, stage: usize) -> Result<Self> {
         if !(1..=5).contains(&stage) {
-            return Err(EvoError::Invalid { op: Self::KIND, message: format!("stage {stage}: the public code defines stages 1..=5") });
+            return Err(EvoError::Invalid {
+                op: Self::KIND,
+                message: format!("stage {stage}: the public code defines stages 1..=5"),
+            });
         }
         let planes = planes(task).ok_or_else(|| EvoError::Invalid {
             op: Self::KIND,
@@ -71,7 +74,13 @@ impl Evolution for OfficialPhysics {
         Self::KIND
     }
     fn describe(&self) -> String {
-        format!("public code's physics stage {}: raw observation ×{}, planes {:?} rotated {}°", self.stage, self.scale, self.planes, ANGLES_DEG[self.stage - 1])
+        format!(
+            "public code's physics stage {}: raw observation ×{}, planes {:?} rotated {}°",
+            self.stage,
+            self.scale,
+            self.planes,
+            ANGLES_DEG[self.stage - 1]
+        )
     }
     fn input(&self) -> &Layout {
         &self.input

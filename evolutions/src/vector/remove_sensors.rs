@@ -23,7 +23,10 @@ impl RemoveSensors {
     pub fn new(input: &Layout, sensors: &[String]) -> Result<Self> {
         vector_only(Self::KIND, input)?;
         if sensors.is_empty() {
-            return Err(EvoError::Invalid { op: Self::KIND, message: "name at least one sensor to remove".into() });
+            return Err(EvoError::Invalid {
+                op: Self::KIND,
+                message: "name at least one sensor to remove".into(),
+            });
         }
         for s in sensors {
             if input.find(s).is_none() {
@@ -40,9 +43,17 @@ impl RemoveSensors {
             }
         }
         if out.is_empty() {
-            return Err(EvoError::Invalid { op: Self::KIND, message: "removing every sensor leaves nothing to observe".into() });
+            return Err(EvoError::Invalid {
+                op: Self::KIND,
+                message: "removing every sensor leaves nothing to observe".into(),
+            });
         }
-        Ok(Self { input: input.clone(), output: Layout::Vector(out), keep, removed: sensors.to_vec() })
+        Ok(Self {
+            input: input.clone(),
+            output: Layout::Vector(out),
+            keep,
+            removed: sensors.to_vec(),
+        })
     }
 }
 
@@ -51,7 +62,12 @@ impl Evolution for RemoveSensors {
         Self::KIND
     }
     fn describe(&self) -> String {
-        format!("remove sensors {} ({} → {} values)", self.removed.join(", "), self.input.dim(), self.output.dim())
+        format!(
+            "remove sensors {} ({} → {} values)",
+            self.removed.join(", "),
+            self.input.dim(),
+            self.output.dim()
+        )
     }
     fn input(&self) -> &Layout {
         &self.input

@@ -63,7 +63,10 @@ fn stem_pairs(input: &Layout, a: &str, b: &str) -> Vec<[usize; 2]> {
 pub fn physical_pairs(input: &Layout) -> Vec<[usize; 2]> {
     // 3-D robots name their free-joint coordinates `…_x`/`…_y`, `…_vx`/`…_vy`, `…_wx`/`…_wy`;
     // planar ones have slide joints `…x`/`…z` (their `…y` is the pitch hinge, not a coordinate).
-    let mut pairs: Vec<[usize; 2]> = [("_vx", "_vy"), ("_wx", "_wy"), ("_x", "_y")].iter().flat_map(|(a, b)| stem_pairs(input, a, b)).collect();
+    let mut pairs: Vec<[usize; 2]> = [("_vx", "_vy"), ("_wx", "_wy"), ("_x", "_y")]
+        .iter()
+        .flat_map(|(a, b)| stem_pairs(input, a, b))
+        .collect();
     let three_d = !pairs.is_empty();
     if !three_d {
         pairs = stem_pairs(input, "x", "z");
@@ -87,11 +90,27 @@ impl Rotate {
     const KIND: &'static str = "rotate";
 
     /// θ = sign · (angle_deg + U(−jitter_deg, jitter_deg)), drawn from `rng` now.
-    pub fn new(input: &Layout, angle_deg: f64, jitter_deg: f64, sign: f64, pairs: &PairMode, rng: &mut StdRng) -> Result<Self> {
-        if !(angle_deg.is_finite() && jitter_deg.is_finite() && jitter_deg >= 0.0) || (sign != 1.0 && sign != -1.0) {
-            return Err(EvoError::Invalid { op: Self::KIND, message: "angle and jitter must be finite (jitter ≥ 0) and sign ±1".into() });
+    pub fn new(
+        input: &Layout,
+        angle_deg: f64,
+        jitter_deg: f64,
+        sign: f64,
+        pairs: &PairMode,
+        rng: &mut StdRng,
+    ) -> Result<Self> {
+        if !(angle_deg.is_finite() && jitter_deg.is_finite() && jitter_deg >= 0.0)
+            || (sign != 1.0 && sign != -1.0)
+        {
+            return Err(EvoError::Invalid {
+                op: Self::KIND,
+                message: "angle and jitter must be finite (jitter ≥ 0) and sign ±1".into(),
+            });
         }
-        let jitter = if jitter_deg > 0.0 { rng.random_range(-jitter_deg..=jitter_deg) } else { 0.0 };
+        let jitter = if jitter_deg > 0.0 {
+            rng.random_range(-jitter_deg..=jitter_deg)
+        } else {
+            0.0
+        };
         Self::with_angle(input, sign * (angle_deg + jitter), pairs)
     }
 
@@ -113,7 +132,12 @@ impl Rotate {
         let mut used = vec![false; d];
         for &[i, j] in &pairs {
             if i >= d || j >= d || i == j || used[i] || used[j] {
-                return Err(EvoError::Invalid { op: Self::KIND, message: format!("plane ({i}, {j}) is out of range, degenerate or overlaps another ({d} values)") });
+                return Err(EvoError::Invalid {
+                    op: Self::KIND,
+                    message: format!(
+                        "plane ({i}, {j}) is out of range, degenerate or overlaps another ({d} values)"
+                    ),
+                });
             }
             used[i] = true;
             used[j] = true;
@@ -131,7 +155,14 @@ impl Rotate {
             }
         }
         let theta = theta_deg.to_radians();
-        Ok(Self { input: input.clone(), output: Layout::Vector(segs), pairs, theta, cos: theta.cos(), sin: theta.sin() })
+        Ok(Self {
+            input: input.clone(),
+            output: Layout::Vector(segs),
+            pairs,
+            theta,
+            cos: theta.cos(),
+            sin: theta.sin(),
+        })
     }
     pub fn angle_deg(&self) -> f64 {
         self.theta.to_degrees()
@@ -141,7 +172,12 @@ impl Rotate {
     }
     /// The inverse map: the same planes rotated by −θ.
     pub fn inverse(&self) -> Rotate {
-        Rotate::with_angle(&self.output, -self.angle_deg(), &PairMode::Explicit(self.pairs.clone())).expect("the inverse of a valid rotation is valid")
+        Rotate::with_angle(
+            &self.output,
+            -self.angle_deg(),
+            &PairMode::Explicit(self.pairs.clone()),
+        )
+        .expect("the inverse of a valid rotation is valid")
     }
 }
 
@@ -150,8 +186,16 @@ impl Evolution for Rotate {
         Self::KIND
     }
     fn describe(&self) -> String {
-        let planes: Vec<String> = self.pairs.iter().map(|[i, j]| format!("({i},{j})")).collect();
-        format!("rotate by {:+.2}° in planes {}", self.angle_deg(), planes.join(" "))
+        let planes: Vec<String> = self
+            .pairs
+            .iter()
+            .map(|[i, j]| format!("({i},{j})"))
+            .collect();
+        format!(
+            "rotate by {:+.2}° in planes {}",
+            self.angle_deg(),
+            planes.join(" ")
+        )
     }
     fn input(&self) -> &Layout {
         &self.input

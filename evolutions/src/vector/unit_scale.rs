@@ -1,6 +1,6 @@
 //! UnitScale — sensors report in new units (a unit change; paper §4.1 "replacement of physical units").
 //!
-//! s_{n+1}[k] = c_g · s_n[k] for every value k of a segment g with a factor c_g (1 elsewhere).
+//! s_{n+1}\[k\] = c_g · s_n\[k\] for every value k of a segment g with a factor c_g (1 elsewhere).
 //! Invertible for non-zero factors. With a fixed rotation it is the authors' public code's
 //! "physics" evolution (see [`super::OfficialPhysics`]).
 use super::{names, unknown, vector_only};
@@ -26,12 +26,18 @@ impl UnitScale {
     pub fn new(input: &Layout, scales: &[(String, f64)]) -> Result<Self> {
         vector_only(Self::KIND, input)?;
         if scales.is_empty() {
-            return Err(EvoError::Invalid { op: Self::KIND, message: "give at least one (sensor, factor) pair".into() });
+            return Err(EvoError::Invalid {
+                op: Self::KIND,
+                message: "give at least one (sensor, factor) pair".into(),
+            });
         }
         let mut per_seg = vec![1.0; input.segments().len()];
         for (pat, f) in scales {
             if !f.is_finite() || *f == 0.0 {
-                return Err(EvoError::Invalid { op: Self::KIND, message: format!("factor {f} for `{pat}` must be finite and non-zero") });
+                return Err(EvoError::Invalid {
+                    op: Self::KIND,
+                    message: format!("factor {f} for `{pat}` must be finite and non-zero"),
+                });
             }
             let matches: Vec<usize> = input
                 .segments()
@@ -44,7 +50,12 @@ impl UnitScale {
                 .map(|(i, _)| i)
                 .collect();
             if matches.is_empty() {
-                return Err(unknown(Self::KIND, pat, names(input), "this stage observes"));
+                return Err(unknown(
+                    Self::KIND,
+                    pat,
+                    names(input),
+                    "this stage observes",
+                ));
             }
             for i in matches {
                 per_seg[i] *= f;
@@ -58,8 +69,17 @@ impl UnitScale {
                 s.origin = format!("{} ∘ ×{f}", s.origin);
             }
         }
-        let summary = scales.iter().map(|(p, f)| format!("{p} ×{f}")).collect::<Vec<_>>().join(", ");
-        Ok(Self { input: input.clone(), output: Layout::Vector(segs), factors, summary })
+        let summary = scales
+            .iter()
+            .map(|(p, f)| format!("{p} ×{f}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        Ok(Self {
+            input: input.clone(),
+            output: Layout::Vector(segs),
+            factors,
+            summary,
+        })
     }
     /// The per-value factors.
     pub fn factors(&self) -> &[f64] {
@@ -82,6 +102,8 @@ impl Evolution for UnitScale {
     }
     fn apply(&mut self, x: &Obs, _ctx: Context<'_>, _rng: &mut StdRng) -> Result<Obs> {
         let v = vector(Self::KIND, x, &self.input)?;
-        Ok(Obs::Vector(v.iter().zip(&self.factors).map(|(a, f)| a * f).collect()))
+        Ok(Obs::Vector(
+            v.iter().zip(&self.factors).map(|(a, f)| a * f).collect(),
+        ))
     }
 }
