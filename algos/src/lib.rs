@@ -1,4 +1,10 @@
 //! Networks (burn), learning backbones (PPO, Wocar-PPO, TD3+BC, DQN, ...), Lapse and the baselines.
 //!
-//! Laid out now so that the layering is visible; filled by the backbones issue and the Lapse issue.
+//! So far: [`nn`] — the MLP builder, interval bound propagation and versioned checkpoints. The
+//! backbones and Lapse follow in the backbones and Lapse issues.
+pub mod error;
+pub mod nn;
+
+pub use error::{AlgoError, Result};
+
 pub use serl_evolutions as evolutions;

@@ -1,0 +1,148 @@
+//! Versioned MLP checkpoints: `SERLMLP\0`, a little-endian u32 header length, a JSON header
+//! (format version, what the network is, its config and every tensor's shape), then the f32
+//! weights in order. Loading checks every part against what the caller expects, so a file of
+//! another network, shape or version is refused with a message that says which — never loaded
+//! into the wrong slots.
+use super::mlp::{Mlp, MlpConfig};
+use crate::error::{AlgoError, Result};
+use burn::module::Param;
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+const MAGIC: &[u8; 8] = b"SERLMLP\0";
+pub const VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct Header {
+    version: u32,
+    /// What the network is for, e.g. `ppo/policy_mean`.
+    kind: String,
+    config: MlpConfig,
+    /// `[in, out]` per layer.
+    shapes: Vec<[usize; 2]>,
+}
+
+/// Writes `mlp` (built from `config`) as `kind`. Written to a temporary file first, then renamed,
+/// so an interrupted save never leaves a half-written checkpoint behind.
+pub fn save_mlp(path: &Path, kind: &str, config: &MlpConfig, mlp: &Mlp) -> Result<()> {
+    let err = |e: std::io::Error| AlgoError::Checkpoint {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let weights = mlp.weights();
+    let sizes = mlp.sizes();
+    let shapes: Vec<[usize; 2]> = sizes.windows(2).map(|w| [w[0], w[1]]).collect();
+    let header = Header {
+        version: VERSION,
+        kind: kind.to_string(),
+        config: config.clone(),
+        shapes,
+    };
+    let json = serde_json::to_vec(&header).expect("header serialises");
+    let tmp = path.with_extension("partial");
+    {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(err)?);
+        f.write_all(MAGIC).map_err(err)?;
+        f.write_all(&(json.len() as u32).to_le_bytes())
+            .map_err(err)?;
+        f.write_all(&json).map_err(err)?;
+        for (w, b) in &weights {
+            for v in w.iter().chain(b) {
+                f.write_all(&v.to_le_bytes()).map_err(err)?;
+            }
+        }
+        f.flush().map_err(err)?;
+    }
+    std::fs::rename(&tmp, path).map_err(err)
+}
+
+/// Reads a checkpoint written by [`save_mlp`], refusing one whose version, kind or shapes differ
+/// from `kind` and `expected`.
+pub fn load_mlp(path: &Path, kind: &str, expected: &MlpConfig, device: &Device) -> Result<Mlp> {
+    let bad = |message: String| AlgoError::Checkpoint {
+        path: path.display().to_string(),
+        message,
+    };
+    let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    if bytes.len() < 12 || &bytes[..8] != MAGIC {
+        return Err(bad(
+            "not a serl-bench network checkpoint (bad magic bytes)".into()
+        ));
+    }
+    let hlen = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
+    let body = bytes
+        .get(12..12 + hlen)
+        .ok_or_else(|| bad("truncated header".into()))?;
+    let header: Header =
+        serde_json::from_slice(body).map_err(|e| bad(format!("corrupt header: {e}")))?;
+    if header.version != VERSION {
+        return Err(bad(format!(
+            "format version {}, this build reads version {VERSION}",
+            header.version
+        )));
+    }
+    if header.kind != kind {
+        return Err(bad(format!(
+            "holds a `{}` network, expected `{kind}`",
+            header.kind
+        )));
+    }
+    let show = |c: &MlpConfig| {
+        format!(
+            "{} {:?}",
+            c.sizes
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join("-"),
+            c.activation
+        )
+    };
+    if header.config.sizes != expected.sizes || header.config.activation != expected.activation {
+        return Err(bad(format!(
+            "holds a {} network, this run expects {}",
+            show(&header.config),
+            show(expected)
+        )));
+    }
+    let want: Vec<[usize; 2]> = expected.sizes.windows(2).map(|w| [w[0], w[1]]).collect();
+    if header.shapes != want {
+        return Err(bad(format!(
+            "tensor shapes {:?} disagree with the config {:?}",
+            header.shapes, want
+        )));
+    }
+    let n_floats: usize = want.iter().map(|[i, o]| i * o + o).sum();
+    let data = &bytes[12 + hlen..];
+    if data.len() != 4 * n_floats {
+        return Err(bad(format!(
+            "{} weight bytes, the header announces {} (truncated or corrupt file)",
+            data.len(),
+            4 * n_floats
+        )));
+    }
+    let floats: Vec<f32> = data
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+        .collect();
+    if floats.iter().any(|v| !v.is_finite()) {
+        return Err(bad("holds non-finite weights".into()));
+    }
+    let mut mlp = expected.init(device);
+    let mut at = 0;
+    for (layer, [i, o]) in mlp.layers.iter_mut().zip(want) {
+        let w = floats[at..at + i * o].to_vec();
+        at += i * o;
+        let b = floats[at..at + o].to_vec();
+        at += o;
+        layer.weight =
+            Param::from_tensor(Tensor::<2>::from_data(TensorData::new(w, [i, o]), device));
+        layer.bias = Some(Param::from_tensor(Tensor::<1>::from_data(
+            TensorData::new(b, [o]),
+            device,
+        )));
+    }
+    Ok(mlp)
+}

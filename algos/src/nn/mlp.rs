@@ -1,0 +1,144 @@
+//! A multi-layer perceptron with run-time sizes.
+use burn::module::{Module, Param};
+use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::tensor::activation::{relu, tanh};
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+/// Hidden-layer activation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    Tanh,
+    Relu,
+}
+
+/// Weight initialisation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Init {
+    /// burn's default (uniform ±1/√fan_in, as PyTorch's `nn.Linear`).
+    Default,
+    /// Orthogonal weights with gain √2 on hidden layers and `output_gain` on the last, zero biases
+    /// (CleanRL's `layer_init`, used by its PPO).
+    Orthogonal,
+}
+
+/// What an [`Mlp`] is made of.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MlpConfig {
+    /// Layer widths, input first, output last: `[17, 64, 64, 6]`.
+    pub sizes: Vec<usize>,
+    pub activation: Activation,
+    pub init: Init,
+    /// Gain of the output layer under orthogonal init (CleanRL: 0.01 for the policy mean, 1 for values).
+    pub output_gain: f64,
+}
+
+impl MlpConfig {
+    pub fn new(sizes: Vec<usize>, activation: Activation) -> Self {
+        Self {
+            sizes,
+            activation,
+            init: Init::Default,
+            output_gain: 1.0,
+        }
+    }
+    pub fn orthogonal(mut self, output_gain: f64) -> Self {
+        self.init = Init::Orthogonal;
+        self.output_gain = output_gain;
+        self
+    }
+    /// Builds the network on `device`.
+    pub fn init(&self, device: &Device) -> Mlp {
+        assert!(
+            self.sizes.len() >= 2 && self.sizes.iter().all(|&s| s > 0),
+            "an MLP needs an input and an output size, all positive"
+        );
+        let n = self.sizes.len() - 1;
+        let layers = (0..n)
+            .map(|k| {
+                let (i, o) = (self.sizes[k], self.sizes[k + 1]);
+                let mut cfg = LinearConfig::new(i, o);
+                if self.init == Init::Orthogonal {
+                    let gain = if k + 1 == n {
+                        self.output_gain
+                    } else {
+                        2f64.sqrt()
+                    };
+                    cfg = cfg.with_initializer(Initializer::Orthogonal { gain });
+                }
+                let mut layer = cfg.init(device);
+                if self.init == Init::Orthogonal {
+                    layer.bias = Some(Param::from_tensor(Tensor::zeros([o], device)));
+                }
+                layer
+            })
+            .collect();
+        Mlp {
+            layers,
+            activation: self.activation,
+        }
+    }
+}
+
+/// The network: Linear → activation → … → Linear (no activation on the output).
+#[derive(Module, Debug)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+    #[module(skip)]
+    pub activation: Activation,
+}
+
+impl Mlp {
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        let n = self.layers.len();
+        let mut h = x;
+        for (k, l) in self.layers.iter().enumerate() {
+            h = l.forward(h);
+            if k + 1 < n {
+                h = match self.activation {
+                    Activation::Tanh => tanh(h),
+                    Activation::Relu => relu(h),
+                };
+            }
+        }
+        h
+    }
+    /// Layer widths, input first.
+    pub fn sizes(&self) -> Vec<usize> {
+        let mut s = vec![self.layers[0].weight.val().dims()[0]];
+        s.extend(self.layers.iter().map(|l| l.weight.val().dims()[1]));
+        s
+    }
+    pub fn activation(&self) -> Activation {
+        self.activation
+    }
+    /// Weights as plain vectors, per layer: (`W` row-major `[in, out]`, `b`).
+    pub fn weights(&self) -> Vec<(Vec<f32>, Vec<f32>)> {
+        self.layers
+            .iter()
+            .map(|l| {
+                let w = l
+                    .weight
+                    .val()
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .expect("f32 weights");
+                let b = match &l.bias {
+                    Some(b) => b.val().into_data().try_to_vec::<f32>().expect("f32 bias"),
+                    None => vec![0.0; l.weight.val().dims()[1]],
+                };
+                (w, b)
+            })
+            .collect()
+    }
+    /// Forward pass on one input given as f32 values, without autodiff (acting with batch 1).
+    pub fn forward_one(&self, x: &[f32], device: &Device) -> Vec<f32> {
+        let t = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [1, x.len()]), device);
+        self.forward(t)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32 output")
+    }
+}

@@ -1,0 +1,19 @@
+//! Networks on burn 0.22 (flex backend) with run-time sizes: observation sizes change with every
+//! state evolution, so every size is a value, never a type.
+//!
+//! - [`mlp`]: the MLP builder (sizes, activation, orthogonal or default init, output gain);
+//! - [`ibp`]: interval bound propagation through Linear/ReLU/Tanh layers (Gowal et al. 2018), used
+//!   by Wocar-PPO and RADIAL;
+//! - [`checkpoint`]: save/load of MLP weights, stamped with a format version and the shapes expected.
+pub mod checkpoint;
+pub mod ibp;
+pub mod mlp;
+
+pub use checkpoint::{load_mlp, save_mlp};
+pub use ibp::{Bounds, ibp_bounds};
+pub use mlp::{Activation, Init, Mlp, MlpConfig};
+
+/// The CPU device (burn's flex backend). Learning uses `device().autodiff()`.
+pub fn device() -> burn::tensor::Device {
+    burn::tensor::Device::flex()
+}
