@@ -67,14 +67,13 @@ fn ibp_bounds_contain_every_sampled_output() {
                     })
                     .collect();
                 let y = mlp.forward_one(&s, &dev);
-                for j in 0..4 {
-                    let tol = 1e-5 * (1.0 + b.upper[j].abs().max(b.lower[j].abs()));
+                for (j, (&v, (&lo, &hi))) in y.iter().zip(b.lower.iter().zip(&b.upper)).enumerate()
+                {
+                    let tol = 1e-5 * (1.0 + hi.abs().max(lo.abs()));
+                    let v = v as f64;
                     assert!(
-                        y[j] as f64 >= b.lower[j] - tol && y[j] as f64 <= b.upper[j] + tol,
-                        "{act:?} eps {eps}: y[{j}] = {} outside [{}, {}]",
-                        y[j],
-                        b.lower[j],
-                        b.upper[j]
+                        v >= lo - tol && v <= hi + tol,
+                        "{act:?} eps {eps}: y[{j}] = {v} outside [{lo}, {hi}]"
                     );
                 }
             }
