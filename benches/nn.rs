@@ -23,7 +23,8 @@ fn update(c: &mut Criterion) {
                 .collect::<Vec<_>>()
                 .join("-")
         );
-        let mut mlp = Some(MlpConfig::new(sizes, act).init(&dev));
+        let mut mlp =
+            Some(MlpConfig::new(sizes, act).init(&dev, &mut rand::SeedableRng::seed_from_u64(0)));
         let mut opt = AdamConfig::new().init();
         let x = Tensor::<2>::from_data(TensorData::new(vec![0.1f32; batch * i], [batch, i]), &dev);
         let y = Tensor::<2>::from_data(TensorData::new(vec![0.2f32; batch * o], [batch, o]), &dev);
@@ -43,7 +44,10 @@ fn update(c: &mut Criterion) {
 fn inference(c: &mut Criterion) {
     let dev = device();
     let mlp = MlpConfig::new(vec![17, 64, 64, 6], Activation::Tanh)
-        .init(&device().autodiff())
+        .init(
+            &device().autodiff(),
+            &mut rand::SeedableRng::seed_from_u64(0),
+        )
         .valid();
     let x: Vec<f32> = (0..17).map(|i| i as f32 * 0.05).collect();
     c.bench_function("mlp_inference_batch1_17-64-64-6", |b| {

@@ -15,7 +15,7 @@ fn tmp(name: &str) -> std::path::PathBuf {
 fn shapes_and_orthogonal_init() {
     let dev = device();
     let cfg = MlpConfig::new(vec![11, 64, 64, 3], Activation::Tanh).orthogonal(0.01);
-    let mlp = cfg.init(&dev);
+    let mlp = cfg.init(&dev, &mut rand::SeedableRng::seed_from_u64(0));
     assert_eq!(mlp.sizes(), vec![11, 64, 64, 3]);
     let y = mlp.forward(Tensor::<2>::zeros([5, 11], &dev));
     assert_eq!(y.dims(), [5, 3]);
@@ -46,7 +46,8 @@ fn ibp_bounds_contain_every_sampled_output() {
     let dev = device();
     let mut rng = StdRng::seed_from_u64(0);
     for act in [Activation::Tanh, Activation::Relu] {
-        let mlp = MlpConfig::new(vec![6, 32, 32, 4], act).init(&dev);
+        let mlp = MlpConfig::new(vec![6, 32, 32, 4], act)
+            .init(&dev, &mut rand::SeedableRng::seed_from_u64(0));
         for trial in 0..5 {
             let x: Vec<f64> = (0..6).map(|_| rng.random_range(-2.0..2.0)).collect();
             let eps = [0.001, 0.01, 0.05, 0.1, 0.3][trial];
@@ -85,7 +86,8 @@ fn ibp_bounds_contain_every_sampled_output() {
 #[test]
 fn ibp_is_tight_for_a_single_linear_layer() {
     let dev = device();
-    let mlp = MlpConfig::new(vec![5, 3], Activation::Relu).init(&dev);
+    let mlp = MlpConfig::new(vec![5, 3], Activation::Relu)
+        .init(&dev, &mut rand::SeedableRng::seed_from_u64(0));
     let (w, _) = &mlp.weights()[0];
     let x = [0.3, -0.2, 0.5, 1.0, -1.5];
     let eps = 0.25;
@@ -119,7 +121,7 @@ fn ibp_is_tight_for_a_single_linear_layer() {
 fn checkpoints_round_trip_bit_exactly_and_refuse_mismatches() {
     let dev = device();
     let cfg = MlpConfig::new(vec![17, 64, 64, 6], Activation::Tanh).orthogonal(0.01);
-    let mlp = cfg.init(&dev);
+    let mlp = cfg.init(&dev, &mut rand::SeedableRng::seed_from_u64(0));
     let p = tmp("policy.mlp");
     save_mlp(&p, "ppo/policy_mean", &cfg, &mlp).unwrap();
     let back = load_mlp(&p, "ppo/policy_mean", &cfg, &dev).unwrap();
@@ -178,7 +180,7 @@ fn checkpoints_round_trip_bit_exactly_and_refuse_mismatches() {
 fn adam_steps_fit_a_function_and_inference_needs_no_autodiff() {
     let dev = device().autodiff();
     let cfg = MlpConfig::new(vec![1, 32, 32, 1], Activation::Tanh);
-    let mut mlp = cfg.init(&dev);
+    let mut mlp = cfg.init(&dev, &mut rand::SeedableRng::seed_from_u64(0));
     let mut opt = AdamConfig::new().init();
     let xs: Vec<f32> = (0..64).map(|i| -3.0 + 6.0 * i as f32 / 63.0).collect();
     let ys: Vec<f32> = xs.iter().map(|x| x.sin()).collect();

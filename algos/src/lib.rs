@@ -2,6 +2,7 @@
 //!
 //! So far: [`nn`] — the MLP builder, interval bound propagation and versioned checkpoints. The
 //! backbones and Lapse follow in the backbones and Lapse issues.
+pub mod backbones;
 pub mod error;
 pub mod nn;
 

@@ -1,8 +1,12 @@
 //! A multi-layer perceptron with run-time sizes.
 use burn::module::{Module, Param};
-use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::{relu, tanh};
 use burn::tensor::{Device, Tensor, TensorData};
+use nalgebra::DMatrix;
+use rand::Rng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 /// Hidden-layer activation.
@@ -49,8 +53,9 @@ impl MlpConfig {
         self.output_gain = output_gain;
         self
     }
-    /// Builds the network on `device`.
-    pub fn init(&self, device: &Device) -> Mlp {
+    /// Builds the network on `device`, drawing the initial weights from `rng` (so that the same
+    /// seed gives the same network, whatever else runs in the process).
+    pub fn init(&self, device: &Device, rng: &mut StdRng) -> Mlp {
         assert!(
             self.sizes.len() >= 2 && self.sizes.iter().all(|&s| s > 0),
             "an MLP needs an input and an output size, all positive"
@@ -59,19 +64,31 @@ impl MlpConfig {
         let layers = (0..n)
             .map(|k| {
                 let (i, o) = (self.sizes[k], self.sizes[k + 1]);
-                let mut cfg = LinearConfig::new(i, o);
-                if self.init == Init::Orthogonal {
-                    let gain = if k + 1 == n {
-                        self.output_gain
-                    } else {
-                        2f64.sqrt()
-                    };
-                    cfg = cfg.with_initializer(Initializer::Orthogonal { gain });
-                }
-                let mut layer = cfg.init(device);
-                if self.init == Init::Orthogonal {
-                    layer.bias = Some(Param::from_tensor(Tensor::zeros([o], device)));
-                }
+                let (w, b) = match self.init {
+                    Init::Orthogonal => {
+                        let gain = if k + 1 == n {
+                            self.output_gain
+                        } else {
+                            2f64.sqrt()
+                        };
+                        (orthogonal(i, o, gain, rng), vec![0f32; o])
+                    }
+                    Init::Default => {
+                        let k = 1.0 / (i as f64).sqrt();
+                        let mut u = || rng.random_range(-k..k) as f32;
+                        (
+                            (0..i * o).map(|_| u()).collect(),
+                            (0..o).map(|_| u()).collect(),
+                        )
+                    }
+                };
+                let mut layer = LinearConfig::new(i, o).init(device);
+                layer.weight =
+                    Param::from_tensor(Tensor::<2>::from_data(TensorData::new(w, [i, o]), device));
+                layer.bias = Some(Param::from_tensor(Tensor::<1>::from_data(
+                    TensorData::new(b, [o]),
+                    device,
+                )));
                 layer
             })
             .collect();
@@ -80,6 +97,31 @@ impl MlpConfig {
             activation: self.activation,
         }
     }
+}
+
+/// A (semi-)orthogonal `[rows, cols]` matrix times `gain` (Saxe et al. 2013, as `torch.nn.init.orthogonal_`):
+/// the Q factor of a Gaussian matrix, with signs fixed by R's diagonal so the draw is uniform.
+fn orthogonal(rows: usize, cols: usize, gain: f64, rng: &mut StdRng) -> Vec<f32> {
+    let (big, small) = (rows.max(cols), rows.min(cols));
+    let g = DMatrix::from_fn(big, small, |_, _| {
+        <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng)
+    });
+    let qr = g.qr();
+    let (mut q, r) = (qr.q(), qr.r());
+    for c in 0..small {
+        if r[(c, c)] < 0.0 {
+            q.column_mut(c).neg_mut();
+        }
+    }
+    // q is big × small with orthonormal columns; lay it out as rows × cols.
+    let mut out = vec![0f32; rows * cols];
+    for a in 0..rows {
+        for b in 0..cols {
+            let v = if rows >= cols { q[(a, b)] } else { q[(b, a)] };
+            out[a * cols + b] = (gain * v) as f32;
+        }
+    }
+    out
 }
 
 /// The network: Linear → activation → … → Linear (no activation on the output).

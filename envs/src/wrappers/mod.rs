@@ -1,6 +1,7 @@
 //! Wrappers, grouped by what they change, as in `gymnasium.wrappers`:
 //! - [`common`] — `TimeLimit`, `RecordEpisodeStatistics` (episode bookkeeping);
 //! - [`stateful_observation`] — `NormalizeObservation` (running statistics that travel with a policy);
+//! - [`stateful_reward`] — `NormalizeReward`;
 //! - [`transform_observation`] — `TransformObservation` (any function of the observation);
 //! - [`transform_action`] — `ClipAction`.
 //!
@@ -8,11 +9,13 @@
 //! physics state) to the env inside.
 pub mod common;
 pub mod stateful_observation;
+pub mod stateful_reward;
 pub mod transform_action;
 pub mod transform_observation;
 
 pub use common::{EpisodeStats, RecordEpisodeStatistics, TimeLimit};
 pub use stateful_observation::{NormalizeObservation, RunningMeanStd};
+pub use stateful_reward::NormalizeReward;
 pub use transform_action::ClipAction;
 pub use transform_observation::TransformObservation;
 

@@ -1,0 +1,519 @@
+//! PPO with a Gaussian policy for continuous actions (Schulman et al. 2017, "Proximal Policy
+//! Optimization Algorithms"), following CleanRL's `ppo_continuous_action.py` — the settings the
+//! Wocar-PPO paper builds on:
+//!
+//! - rollouts of T = 2048 steps; GAE (Schulman et al. 2016) with γ = 0.99, λ = 0.95:
+//!   δ_t = r_t + γ V(s_{t+1})(1 − d_{t+1}) − V(s_t), Â_t = δ_t + γλ(1 − d_{t+1}) Â_{t+1}, R_t = Â_t + V(s_t);
+//! - 10 epochs of 32 minibatches; clipped surrogate L = E[max(−Â r, −Â clip(r, 1 ± 0.2))],
+//!   r = π(a|s)/π_old(a|s), with Â normalised per minibatch; clipped value loss
+//!   ½ E[max((V − R)², (V_old + clip(V − V_old, ±0.2) − R)²)], weight 0.5; entropy bonus (0 by default);
+//! - Adam (lr 3e-4, ε 1e-5) annealed linearly to 0, gradient-norm clipping 0.5;
+//! - actor and critic MLPs 64-64 tanh, orthogonal init (gains √2, policy head 0.01, value head 1),
+//!   state-independent log-std initialised to 0;
+//! - the wrapper stack CleanRL spells out: RecordEpisodeStatistics → ClipAction → observation
+//!   normalisation (running mean/var, as `NormalizeObservation`) with clipping to ±10 →
+//!   `NormalizeReward(γ)` with clipping to ±10. The observation statistics travel with the policy.
+//!
+//! Two differences from CleanRL, both stated: burn clips the gradient norm per parameter tensor,
+//! CleanRL over all parameters jointly; and an episode's end, terminated or truncated, stops
+//! bootstrapping in GAE as in CleanRL (`next_done`).
+use crate::error::{AlgoError, Result};
+use crate::nn::{Activation, Mlp, MlpConfig, device, load_mlp, save_mlp};
+use burn::grad_clipping::GradientClippingConfig;
+use burn::module::{Module, Param};
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+use serl_envs::wrappers::{ClipAction, NormalizeReward, RecordEpisodeStatistics, RunningMeanStd};
+use serl_envs::{Action, Env, Kwargs};
+use std::path::Path;
+
+const LN_2PI: f32 = 1.837_877_1;
+
+/// PPO's settings; the defaults are CleanRL's for MuJoCo.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PpoConfig {
+    pub total_steps: usize,
+    pub num_steps: usize,
+    pub update_epochs: usize,
+    pub num_minibatches: usize,
+    pub gamma: f64,
+    pub gae_lambda: f64,
+    pub clip_coef: f32,
+    pub clip_vloss: bool,
+    pub ent_coef: f32,
+    pub vf_coef: f32,
+    pub max_grad_norm: f32,
+    pub learning_rate: f64,
+    pub anneal_lr: bool,
+    pub hidden: Vec<usize>,
+    pub obs_clip: f64,
+    pub reward_clip: f64,
+    pub seed: u64,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            total_steps: 1_000_000,
+            num_steps: 2048,
+            update_epochs: 10,
+            num_minibatches: 32,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip_coef: 0.2,
+            clip_vloss: true,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            learning_rate: 3e-4,
+            anneal_lr: true,
+            hidden: vec![64, 64],
+            obs_clip: 10.0,
+            reward_clip: 10.0,
+            seed: 1,
+        }
+    }
+}
+
+/// Actor mean, critic and the state-independent log-std, trained together by one optimiser.
+#[derive(Module, Debug)]
+pub struct ActorCritic {
+    pub actor: Mlp,
+    pub critic: Mlp,
+    pub log_std: Param<Tensor<1>>,
+}
+
+fn nets(obs_dim: usize, act_dim: usize, hidden: &[usize]) -> (MlpConfig, MlpConfig) {
+    let sizes = |out| {
+        std::iter::once(obs_dim)
+            .chain(hidden.iter().copied())
+            .chain(std::iter::once(out))
+            .collect()
+    };
+    (
+        MlpConfig::new(sizes(act_dim), Activation::Tanh).orthogonal(0.01),
+        MlpConfig::new(sizes(1), Activation::Tanh).orthogonal(1.0),
+    )
+}
+
+/// The acting half: a trained Gaussian policy with its observation statistics.
+pub struct PpoPolicy {
+    pub actor: Mlp,
+    pub actor_config: MlpConfig,
+    pub log_std: Vec<f32>,
+    pub obs_rms: RunningMeanStd,
+    pub obs_clip: f64,
+    device: Device,
+}
+
+impl PpoPolicy {
+    /// Normalises and clips a raw observation as during training (statistics frozen).
+    pub fn normalize(&self, obs: &[f64]) -> Vec<f32> {
+        obs.iter()
+            .zip(self.obs_rms.mean.iter().zip(&self.obs_rms.var))
+            .map(|(x, (m, v))| {
+                ((x - m) / (v + 1e-8).sqrt()).clamp(-self.obs_clip, self.obs_clip) as f32
+            })
+            .collect()
+    }
+    /// The action mean for a raw observation.
+    pub fn mean(&self, obs: &[f64]) -> Vec<f32> {
+        self.actor.forward_one(&self.normalize(obs), &self.device)
+    }
+    /// The mean (`deterministic`) or a sample of N(mean, exp(log_std)²).
+    pub fn act(&self, obs: &[f64], deterministic: bool, rng: &mut StdRng) -> Vec<f32> {
+        let mut a = self.mean(obs);
+        if !deterministic {
+            for (x, ls) in a.iter_mut().zip(&self.log_std) {
+                let z: f32 = StandardNormal.sample(rng);
+                *x += ls.exp() * z;
+            }
+        }
+        a
+    }
+    /// Writes `actor.mlp` and `policy.json` (log-std, observation statistics) into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        let err = |e: std::io::Error| AlgoError::Checkpoint {
+            path: dir.display().to_string(),
+            message: e.to_string(),
+        };
+        std::fs::create_dir_all(dir).map_err(err)?;
+        save_mlp(
+            &dir.join("actor.mlp"),
+            "ppo/actor_mean",
+            &self.actor_config,
+            &self.actor,
+        )?;
+        let meta = serde_json::json!({
+            "format": "serl-bench/ppo-policy/1", "actor": self.actor_config, "log_std": self.log_std,
+            "obs_rms": self.obs_rms, "obs_clip": self.obs_clip,
+        });
+        std::fs::write(
+            dir.join("policy.json"),
+            serde_json::to_string_pretty(&meta).expect("json"),
+        )
+        .map_err(err)
+    }
+    /// Reads a policy saved by [`save`](Self::save) for an env with `obs_dim` observations.
+    pub fn load(dir: &Path, obs_dim: usize, act_dim: usize) -> Result<PpoPolicy> {
+        let bad = |m: String| AlgoError::Checkpoint {
+            path: dir.join("policy.json").display().to_string(),
+            message: m,
+        };
+        let text = std::fs::read_to_string(dir.join("policy.json"))
+            .map_err(|e| bad(format!("cannot read: {e}")))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
+        if v["format"] != "serl-bench/ppo-policy/1" {
+            return Err(bad(format!(
+                "format {}, expected serl-bench/ppo-policy/1",
+                v["format"]
+            )));
+        }
+        let cfg: MlpConfig =
+            serde_json::from_value(v["actor"].clone()).map_err(|e| bad(e.to_string()))?;
+        if cfg.sizes.first() != Some(&obs_dim) || cfg.sizes.last() != Some(&act_dim) {
+            return Err(bad(format!(
+                "policy for {} observations and {} actions, this env has {obs_dim} and {act_dim}",
+                cfg.sizes[0],
+                cfg.sizes.last().unwrap()
+            )));
+        }
+        let obs_rms: RunningMeanStd =
+            serde_json::from_value(v["obs_rms"].clone()).map_err(|e| bad(e.to_string()))?;
+        let log_std: Vec<f32> =
+            serde_json::from_value(v["log_std"].clone()).map_err(|e| bad(e.to_string()))?;
+        if obs_rms.mean.len() != obs_dim || log_std.len() != act_dim {
+            return Err(bad(
+                "observation statistics or log-std of the wrong size".into()
+            ));
+        }
+        let device = device();
+        let actor = load_mlp(&dir.join("actor.mlp"), "ppo/actor_mean", &cfg, &device)?;
+        Ok(PpoPolicy {
+            actor,
+            actor_config: cfg,
+            log_std,
+            obs_rms,
+            obs_clip: v["obs_clip"].as_f64().unwrap_or(10.0),
+            device,
+        })
+    }
+}
+
+/// One row of training metrics (CleanRL's namespaced names).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct PpoLogRow {
+    pub global_step: usize,
+    #[serde(rename = "charts/episodic_return")]
+    pub episodic_return: Option<f64>,
+    #[serde(rename = "charts/episodic_length")]
+    pub episodic_length: Option<f64>,
+    #[serde(rename = "charts/learning_rate")]
+    pub learning_rate: f64,
+    #[serde(rename = "charts/SPS")]
+    pub sps: f64,
+    #[serde(rename = "losses/value_loss")]
+    pub value_loss: f32,
+    #[serde(rename = "losses/policy_loss")]
+    pub policy_loss: f32,
+    #[serde(rename = "losses/entropy")]
+    pub entropy: f32,
+    #[serde(rename = "losses/approx_kl")]
+    pub approx_kl: f32,
+    #[serde(rename = "losses/clipfrac")]
+    pub clipfrac: f32,
+}
+
+fn t2(v: Vec<f32>, rows: usize, cols: usize, d: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(v, [rows, cols]), d)
+}
+
+/// Generalised advantage estimation (Schulman et al. 2016, Eq. 16) over one rollout, CleanRL's
+/// recursion: `dones[t]` says whether the episode ended *before* step t (so step t's obs is a
+/// reset), `next_done` likewise for the step after the rollout.
+pub fn gae(
+    rewards: &[f32],
+    values: &[f32],
+    dones: &[f32],
+    next_value: f32,
+    next_done: f32,
+    gamma: f32,
+    lambda: f32,
+) -> Vec<f32> {
+    let n = rewards.len();
+    let mut adv = vec![0f32; n];
+    let mut last = 0f32;
+    for t in (0..n).rev() {
+        let (nonterminal, nv) = if t == n - 1 {
+            (1.0 - next_done, next_value)
+        } else {
+            (1.0 - dones[t + 1], values[t + 1])
+        };
+        let delta = rewards[t] + gamma * nv * nonterminal - values[t];
+        last = delta + gamma * lambda * nonterminal * last;
+        adv[t] = last;
+    }
+    adv
+}
+
+/// Trains PPO on `env_id` (made with `kwargs`); `on_iteration` sees every log row as it is made.
+pub fn train(
+    env_id: &str,
+    kwargs: &Kwargs,
+    cfg: &PpoConfig,
+    on_iteration: &mut dyn FnMut(&PpoLogRow),
+) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
+    if cfg.num_steps == 0
+        || cfg.num_minibatches == 0
+        || !cfg.num_steps.is_multiple_of(cfg.num_minibatches)
+        || cfg.total_steps < cfg.num_steps
+    {
+        return Err(AlgoError::Invalid(format!(
+            "num_steps ({}) must be a positive multiple of num_minibatches ({}) and at most total_steps ({})",
+            cfg.num_steps, cfg.num_minibatches, cfg.total_steps
+        )));
+    }
+    // The wrapper stack, spelled out (observation normalisation is done below, where its
+    // statistics stay reachable for the saved policy).
+    let env = serl_envs::make_with(env_id, kwargs)?;
+    let mut env = NormalizeReward::new(
+        ClipAction::new(RecordEpisodeStatistics::new(env)),
+        cfg.gamma,
+    );
+    let obs_dim = env.observation_space().flat_dim();
+    let act_dim = env.action_space().flat_dim();
+    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let train_dev = device().autodiff();
+    let plain = device();
+    let (actor_cfg, critic_cfg) = nets(obs_dim, act_dim, &cfg.hidden);
+    let mut model = ActorCritic {
+        actor: actor_cfg.init(&train_dev, &mut rng),
+        critic: critic_cfg.init(&train_dev, &mut rng),
+        log_std: Param::from_tensor(Tensor::zeros([act_dim], &train_dev)),
+    };
+    let mut opt = AdamConfig::new()
+        .with_epsilon(1e-5)
+        .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.max_grad_norm)))
+        .init();
+    let mut obs_rms = RunningMeanStd::new(obs_dim);
+    let norm = |rms: &RunningMeanStd, x: &[f64]| -> Vec<f32> {
+        x.iter()
+            .zip(rms.mean.iter().zip(&rms.var))
+            .map(|(v, (m, s))| {
+                ((v - m) / (s + 1e-8).sqrt()).clamp(-cfg.obs_clip, cfg.obs_clip) as f32
+            })
+            .collect()
+    };
+    let (obs0, _) = env.reset(Some(cfg.seed))?;
+    let mut raw = obs0
+        .into_vector()
+        .ok_or_else(|| AlgoError::Invalid("PPO needs vector observations".into()))?;
+    obs_rms.update(&raw);
+    let mut next_obs = norm(&obs_rms, &raw);
+    let mut next_done = 0.0f32;
+    let (t_n, iterations) = (cfg.num_steps, cfg.total_steps / cfg.num_steps);
+    let mb = t_n / cfg.num_minibatches;
+    let mut log = Vec::new();
+    let mut global_step = 0;
+    let start = std::time::Instant::now();
+    for it in 0..iterations {
+        let lr = if cfg.anneal_lr {
+            cfg.learning_rate * (1.0 - it as f64 / iterations as f64)
+        } else {
+            cfg.learning_rate
+        };
+        let acting = model.valid();
+        let log_std: Vec<f32> = acting
+            .log_std
+            .val()
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| AlgoError::Invalid(format!("{e:?}")))?;
+        let (mut obs_b, mut act_b, mut logp_b, mut rew_b, mut done_b, mut val_b) = (
+            Vec::with_capacity(t_n * obs_dim),
+            Vec::with_capacity(t_n * act_dim),
+            vec![0f32; t_n],
+            vec![0f32; t_n],
+            vec![0f32; t_n],
+            vec![0f32; t_n],
+        );
+        let (mut ep_r, mut ep_l) = (Vec::new(), Vec::new());
+        for t in 0..t_n {
+            global_step += 1;
+            obs_b.extend_from_slice(&next_obs);
+            done_b[t] = next_done;
+            let mean = acting.actor.forward_one(&next_obs, &plain);
+            val_b[t] = acting.critic.forward_one(&next_obs, &plain)[0];
+            let mut a = Vec::with_capacity(act_dim);
+            let mut lp = 0.0f32;
+            for (m, ls) in mean.iter().zip(&log_std) {
+                let z: f32 = StandardNormal.sample(&mut rng);
+                a.push(m + ls.exp() * z);
+                lp += -0.5 * z * z - ls - 0.5 * LN_2PI;
+            }
+            logp_b[t] = lp;
+            act_b.extend_from_slice(&a);
+            let s = env.step(&Action::Continuous(a))?;
+            rew_b[t] = s.reward.clamp(-cfg.reward_clip, cfg.reward_clip) as f32;
+            next_done = if s.done() { 1.0 } else { 0.0 };
+            if let (Some(r), Some(l)) = (s.info.get("episode_r"), s.info.get("episode_l")) {
+                ep_r.push(r);
+                ep_l.push(l);
+            }
+            raw = if s.done() { env.reset(None)?.0 } else { s.obs }
+                .into_vector()
+                .expect("vector observations");
+            obs_rms.update(&raw);
+            next_obs = norm(&obs_rms, &raw);
+        }
+        // GAE.
+        let next_value = acting.critic.forward_one(&next_obs, &plain)[0];
+        let adv = gae(
+            &rew_b,
+            &val_b,
+            &done_b,
+            next_value,
+            next_done,
+            cfg.gamma as f32,
+            cfg.gae_lambda as f32,
+        );
+        let ret: Vec<f32> = adv.iter().zip(&val_b).map(|(a, v)| a + v).collect();
+        // Optimise.
+        let mut idx: Vec<usize> = (0..t_n).collect();
+        let (mut stats, mut n_stats) = ([0f32; 5], 0f32);
+        for _ in 0..cfg.update_epochs {
+            idx.shuffle(&mut rng);
+            for chunk in idx.chunks(mb) {
+                let b = chunk.len();
+                let gather = |src: &[f32], w: usize| -> Vec<f32> {
+                    chunk
+                        .iter()
+                        .flat_map(|&i| src[i * w..(i + 1) * w].iter().copied())
+                        .collect()
+                };
+                let o = t2(gather(&obs_b, obs_dim), b, obs_dim, &train_dev);
+                let a = t2(gather(&act_b, act_dim), b, act_dim, &train_dev);
+                let old_lp = t2(gather(&logp_b, 1), b, 1, &train_dev);
+                let mut av = gather(&adv, 1);
+                let m = av.iter().sum::<f32>() / b as f32;
+                let sd = (av.iter().map(|x| (x - m).powi(2)).sum::<f32>()
+                    / (b as f32 - 1.0).max(1.0))
+                .sqrt();
+                av.iter_mut().for_each(|x| *x = (*x - m) / (sd + 1e-8));
+                let adv_t = t2(av, b, 1, &train_dev);
+                let ret_t = t2(gather(&ret, 1), b, 1, &train_dev);
+                let old_v = t2(gather(&val_b, 1), b, 1, &train_dev);
+
+                let mean = model.actor.forward(o.clone());
+                let log_std = model.log_std.val().unsqueeze::<2>();
+                let z = (a - mean) / log_std.clone().exp();
+                let new_lp = (z.clone() * z * (-0.5) - log_std.clone() - 0.5 * LN_2PI).sum_dim(1);
+                let log_ratio = new_lp - old_lp;
+                let ratio = log_ratio.clone().exp();
+                let pg1 = -adv_t.clone() * ratio.clone();
+                let pg2 = -adv_t
+                    * ratio
+                        .clone()
+                        .clamp(1.0 - cfg.clip_coef, 1.0 + cfg.clip_coef);
+                let pg_loss = pg1.max_pair(pg2).mean();
+                let v = model.critic.forward(o);
+                let v_loss = if cfg.clip_vloss {
+                    let unclipped = (v.clone() - ret_t.clone()).powi_scalar(2);
+                    let vc = old_v.clone() + (v - old_v).clamp(-cfg.clip_coef, cfg.clip_coef);
+                    let clipped = (vc - ret_t).powi_scalar(2);
+                    unclipped.max_pair(clipped).mean() * 0.5
+                } else {
+                    (v - ret_t).powi_scalar(2).mean() * 0.5
+                };
+                let entropy = (log_std + 0.5 + 0.5 * LN_2PI).sum();
+                let loss =
+                    pg_loss.clone() - entropy.clone() * cfg.ent_coef + v_loss.clone() * cfg.vf_coef;
+                // Diagnostics, as CleanRL logs them.
+                let approx_kl = ((ratio.clone() - 1.0) - log_ratio).mean();
+                let clipfrac = (ratio - 1.0)
+                    .abs()
+                    .greater_elem(cfg.clip_coef)
+                    .float()
+                    .mean();
+                for (k, t) in [v_loss.clone(), pg_loss, entropy, approx_kl, clipfrac]
+                    .into_iter()
+                    .enumerate()
+                {
+                    stats[k] += t.into_scalar::<f32>();
+                }
+                n_stats += 1.0;
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = opt.step(lr, model, grads);
+            }
+        }
+        let row = PpoLogRow {
+            global_step,
+            episodic_return: (!ep_r.is_empty())
+                .then(|| ep_r.iter().sum::<f64>() / ep_r.len() as f64),
+            episodic_length: (!ep_l.is_empty())
+                .then(|| ep_l.iter().sum::<f64>() / ep_l.len() as f64),
+            learning_rate: lr,
+            sps: global_step as f64 / start.elapsed().as_secs_f64(),
+            value_loss: stats[0] / n_stats,
+            policy_loss: stats[1] / n_stats,
+            entropy: stats[2] / n_stats,
+            approx_kl: stats[3] / n_stats,
+            clipfrac: stats[4] / n_stats,
+        };
+        on_iteration(&row);
+        log.push(row);
+    }
+    let acting = model.valid();
+    let log_std = acting
+        .log_std
+        .val()
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| AlgoError::Invalid(format!("{e:?}")))?;
+    Ok((
+        PpoPolicy {
+            actor: acting.actor,
+            actor_config: actor_cfg,
+            log_std,
+            obs_rms,
+            obs_clip: cfg.obs_clip,
+            device: plain,
+        },
+        log,
+    ))
+}
+
+/// Mean undiscounted return of `episodes` deterministic episodes (action means), seeds `seed..`.
+pub fn evaluate(
+    policy: &PpoPolicy,
+    env: &mut dyn Env,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<f64>> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut out = Vec::with_capacity(episodes);
+    for ep in 0..episodes {
+        let (mut obs, _) = env.reset(Some(seed + ep as u64))?;
+        let mut total = 0.0;
+        loop {
+            let v = obs
+                .as_vector()
+                .ok_or_else(|| AlgoError::Invalid("PPO needs vector observations".into()))?;
+            let s = env.step(&Action::Continuous(policy.act(v, true, &mut rng)))?;
+            total += s.reward;
+            if s.done() {
+                break;
+            }
+            obs = s.obs;
+        }
+        out.push(total);
+    }
+    Ok(out)
+}
