@@ -1,6 +1,7 @@
 //! The `serl-bench` command line (clap): argument definitions and dispatch.
 mod data_cmd;
 mod env_cmd;
+mod train_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -11,6 +12,8 @@ use clap::{Parser, Subcommand};
 ///   serl-bench env info --env hopper
 ///   serl-bench env bench --env hopper --steps 200000
 ///   serl-bench env trace --env Hopper-v5 --state state.json --actions actions.json
+///   serl-bench train --algo ppo --env hopper --steps 1000000 --seed 1 --out runs/ppo-hopper
+///   serl-bench eval --policy runs/ppo-hopper --env hopper --episodes 10
 ///   serl-bench list evolutions
 ///   serl-bench env describe --env hopper --schedule paper --seed 0
 ///   serl-bench data collect --env hopper --schedule paper --stage 1 --out d1.npz
@@ -31,6 +34,10 @@ pub enum Command {
         #[arg(value_enum)]
         what: ListWhat,
     },
+    /// Train a backbone online in M_0 (progress bar, metrics.csv, policy/, summary.json).
+    Train(train_cmd::TrainArgs),
+    /// Evaluate a saved policy with deterministic actions.
+    Eval(train_cmd::EvalArgs),
     /// Datasets D_n of paired observations: collect and inspect them.
     #[command(subcommand)]
     Data(data_cmd::DataCommand),
@@ -59,6 +66,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Env(cmd) => env_cmd::run(cmd),
         Command::Data(cmd) => data_cmd::run(cmd),
+        Command::Train(a) => train_cmd::train(&a),
+        Command::Eval(a) => train_cmd::eval(&a),
         Command::List {
             what: ListWhat::Envs,
         } => env_cmd::run(env_cmd::EnvCommand::List),

@@ -1,0 +1,175 @@
+//! `serl-bench train` and `serl-bench eval`: online training of a backbone in M_0 and evaluation of
+//! a saved policy.
+use super::env_cmd::EnvArgs;
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use serl_algos::backbones::ppo::{self, PpoConfig, PpoLogRow, PpoPolicy};
+use serl_envs::{Env, make_with, parse_kwargs};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+const ALGOS: &[&str] = &["ppo"];
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Backbone to train: ppo (wocar-ppo and td3-bc come next).
+    #[arg(long)]
+    pub algo: String,
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Total env steps.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub steps: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Run folder: metrics.csv, config.json, policy/, summary.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Episodes of the final deterministic evaluation.
+    #[arg(long, default_value_t = 10)]
+    pub eval_episodes: usize,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// A policy folder written by `serl-bench train` (its `policy/` subfolder, or the run folder).
+    #[arg(long)]
+    pub policy: PathBuf,
+    #[command(flatten)]
+    pub env: EnvArgs,
+    #[arg(long, default_value_t = 10)]
+    pub episodes: usize,
+    #[arg(long, default_value_t = 1000)]
+    pub seed: u64,
+}
+
+const COLUMNS: &[&str] = &[
+    "global_step",
+    "charts/episodic_return",
+    "charts/episodic_length",
+    "charts/learning_rate",
+    "charts/SPS",
+    "losses/value_loss",
+    "losses/policy_loss",
+    "losses/entropy",
+    "losses/approx_kl",
+    "losses/clipfrac",
+];
+
+fn csv_row(row: &PpoLogRow) -> String {
+    let v = serde_json::to_value(row).expect("row serialises");
+    COLUMNS
+        .iter()
+        .map(|c| {
+            if v[*c].is_null() {
+                String::new()
+            } else {
+                v[*c].to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    (
+        m,
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt(),
+    )
+}
+
+pub fn train(a: &TrainArgs) -> Result<()> {
+    if !ALGOS.contains(&a.algo.as_str()) {
+        let hint = serl_envs::error::closest(&a.algo, ALGOS.iter().copied())
+            .map(|s| format!(" (did you mean `{s}`?)"))
+            .unwrap_or_default();
+        bail!(
+            "unknown or not yet available algorithm `{}`{hint}; available: {}",
+            a.algo,
+            ALGOS.join(", ")
+        );
+    }
+    let kw = parse_kwargs(&a.env.set)?;
+    let spec = serl_envs::spec(&a.env.env)?;
+    let cfg = PpoConfig {
+        total_steps: a.steps,
+        seed: a.seed,
+        ..PpoConfig::default()
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    std::fs::write(
+        a.out.join("config.json"),
+        serde_json::to_string_pretty(
+            &serde_json::json!({"algo": a.algo, "env": spec.id, "env_kwargs": a.env.set, "ppo": cfg}),
+        )?,
+    )?;
+    let mut csv = std::io::BufWriter::new(std::fs::File::create(a.out.join("metrics.csv"))?);
+    writeln!(csv, "{}", COLUMNS.join(","))?;
+    let bar = ProgressBar::new(a.steps as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} steps ({eta} left) {msg}",
+        )
+        .expect("template"),
+    );
+    let t0 = Instant::now();
+    let mut last_return = None;
+    let mut io_err = None;
+    let (policy, log) = ppo::train(spec.id, &kw, &cfg, &mut |row| {
+        bar.set_position(row.global_step as u64);
+        last_return = row.episodic_return.or(last_return);
+        bar.set_message(format!(
+            "return {:.1}, {:.0} steps/s",
+            last_return.unwrap_or(f64::NAN),
+            row.sps
+        ));
+        if let Err(e) = writeln!(csv, "{}", csv_row(row)).and_then(|_| csv.flush()) {
+            io_err.get_or_insert(e);
+        }
+    })?;
+    bar.finish_and_clear();
+    if let Some(e) = io_err {
+        return Err(e).context("writing metrics.csv");
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    policy.save(&a.out.join("policy"))?;
+    let mut env = make_with(spec.id, &kw)?;
+    let returns = ppo::evaluate(&policy, env.as_mut(), a.eval_episodes, 1000)?;
+    let (m, s) = mean_std(&returns);
+    let steps_done = log.last().map(|r| r.global_step).unwrap_or(0);
+    let summary = serde_json::json!({
+        "algo": a.algo, "env": spec.id, "steps": steps_done, "seed": a.seed,
+        "final_return": m, "final_return_std": s, "eval_returns": returns,
+        "wall_s": wall, "env_steps_per_sec": steps_done as f64 / wall,
+    });
+    std::fs::write(
+        a.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    println!("{summary}");
+    Ok(())
+}
+
+pub fn eval(a: &EvalArgs) -> Result<()> {
+    let mut env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
+    let dir = if a.policy.join("policy").join("policy.json").is_file() {
+        a.policy.join("policy")
+    } else {
+        a.policy.clone()
+    };
+    let policy = PpoPolicy::load(
+        &dir,
+        env.observation_space().flat_dim(),
+        env.action_space().flat_dim(),
+    )?;
+    let returns = ppo::evaluate(&policy, env.as_mut(), a.episodes, a.seed)?;
+    let (m, s) = mean_std(&returns);
+    println!(
+        "{}",
+        serde_json::json!({"env": env.id(), "episodes": a.episodes, "mean_return": m, "std_return": s, "returns": returns})
+    );
+    Ok(())
+}
