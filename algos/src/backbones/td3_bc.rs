@@ -1,0 +1,316 @@
+//! TD3+BC (Fujimoto & Gu 2021, "A Minimalist Approach to Offline Reinforcement Learning"): TD3 on a
+//! fixed dataset with a behaviour-cloning term in the actor loss.
+//!
+//! - critics: y = r + γ(1 − d) min_{i=1,2} Q'_i(s', clip(π'(s') + clip(N(0, σ²), ±c), ±a_max)),
+//!   σ = 0.2·a_max, c = 0.5·a_max; loss Σ_i MSE(Q_i(s, a), y);
+//! - every `policy_freq` = 2 steps: actor loss −λ · mean Q_1(s, π(s)) + MSE(π(s), a) with
+//!   λ = α / mean|Q_1(s, π(s))| (detached), α = 2.5; Polyak updates τ = 0.005 of all targets;
+//! - actor and twin critics 256-256 ReLU, actor output a_max·tanh; Adam 3e-4, batch 256;
+//! - states normalised with the dataset's mean and std (+1e-3).
+//!
+//! The Lapse variant (β schedule and the smoothing term, paper Eq. 6–7 and 41) builds on this file.
+use crate::error::{AlgoError, Result};
+use crate::nn::{Activation, Mlp, MlpConfig, device};
+use burn::module::{Module, Param};
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+use serl_envs::{Action, Env};
+
+/// TD3+BC's settings (the paper's defaults).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Td3BcConfig {
+    pub iterations: usize,
+    pub batch_size: usize,
+    pub gamma: f32,
+    pub tau: f32,
+    pub policy_noise: f32,
+    pub noise_clip: f32,
+    pub policy_freq: usize,
+    pub alpha: f32,
+    pub learning_rate: f64,
+    pub hidden: Vec<usize>,
+    pub seed: u64,
+}
+
+impl Default for Td3BcConfig {
+    fn default() -> Self {
+        Self {
+            iterations: 10_000,
+            batch_size: 256,
+            gamma: 0.99,
+            tau: 0.005,
+            policy_noise: 0.2,
+            noise_clip: 0.5,
+            policy_freq: 2,
+            alpha: 2.5,
+            learning_rate: 3e-4,
+            hidden: vec![256, 256],
+            seed: 0,
+        }
+    }
+}
+
+/// Transitions (s, a, r, s', terminated) as flat rows.
+#[derive(Clone, Debug, Default)]
+pub struct Transitions {
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub rewards: Vec<f32>,
+    pub next_obs: Vec<f32>,
+    /// 1 when s' is terminal (no bootstrap); a time-limit end is not terminal.
+    pub terminals: Vec<f32>,
+}
+
+impl Transitions {
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+}
+
+/// The trained actor with the dataset's state statistics.
+pub struct Td3BcPolicy {
+    pub actor: Mlp,
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+    pub max_action: f32,
+    device: Device,
+}
+
+impl Td3BcPolicy {
+    pub fn act(&self, obs: &[f64]) -> Vec<f32> {
+        let x: Vec<f32> = obs
+            .iter()
+            .zip(self.mean.iter().zip(&self.std))
+            .map(|(v, (m, s))| (*v as f32 - m) / s)
+            .collect();
+        self.actor
+            .forward_one(&x, &self.device)
+            .into_iter()
+            .map(|v| self.max_action * v.tanh())
+            .collect()
+    }
+}
+
+/// Loss values of one logged iteration.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Td3BcLogRow {
+    pub iteration: usize,
+    #[serde(rename = "losses/critic_loss")]
+    pub critic_loss: f32,
+    #[serde(rename = "losses/actor_loss")]
+    pub actor_loss: f32,
+    #[serde(rename = "losses/bc_loss")]
+    pub bc_loss: f32,
+}
+
+#[derive(Module, Debug)]
+struct Critics {
+    q1: Mlp,
+    q2: Mlp,
+}
+
+fn t2(v: Vec<f32>, r: usize, c: usize, d: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(v, [r, c]), d)
+}
+
+/// target ← τ·source + (1 − τ)·target, parameter by parameter.
+fn polyak(target: &mut Mlp, source: &Mlp, tau: f32, d: &Device) {
+    for (t, s) in target.layers.iter_mut().zip(&source.layers) {
+        let w = t.weight.val() * (1.0 - tau) + s.weight.val().detach() * tau;
+        t.weight = Param::from_tensor(w.detach());
+        if let (Some(tb), Some(sb)) = (&t.bias, &s.bias) {
+            let b = tb.val() * (1.0 - tau) + sb.val().detach() * tau;
+            t.bias = Some(Param::from_tensor(b.detach()));
+        }
+    }
+    let _ = d;
+}
+
+/// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
+pub fn train(
+    data: &Transitions,
+    max_action: f32,
+    cfg: &Td3BcConfig,
+    log_every: usize,
+    on_log: &mut dyn FnMut(&Td3BcLogRow),
+) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
+    let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
+    if n < 2
+        || data.obs.len() != n * od
+        || data.next_obs.len() != n * od
+        || data.actions.len() != n * ad
+        || data.terminals.len() != n
+    {
+        return Err(AlgoError::Invalid(format!(
+            "TD3+BC needs at least 2 consistent transitions (got {n})"
+        )));
+    }
+    if data
+        .obs
+        .iter()
+        .chain(&data.actions)
+        .chain(&data.rewards)
+        .chain(&data.next_obs)
+        .any(|v| !v.is_finite())
+    {
+        return Err(AlgoError::Invalid(
+            "the dataset holds NaN or infinite values".into(),
+        ));
+    }
+    // State normalisation with the dataset's statistics.
+    let mut mean = vec![0f32; od];
+    let mut std = vec![0f32; od];
+    for row in data.obs.chunks(od) {
+        mean.iter_mut()
+            .zip(row)
+            .for_each(|(m, v)| *m += v / n as f32);
+    }
+    for row in data.obs.chunks(od) {
+        std.iter_mut()
+            .zip(row.iter().zip(&mean))
+            .for_each(|(s, (v, m))| *s += (v - m).powi(2) / n as f32);
+    }
+    std.iter_mut().for_each(|s| *s = s.sqrt() + 1e-3);
+    let norm = |src: &[f32]| -> Vec<f32> {
+        src.chunks(od)
+            .flat_map(|r| {
+                r.iter()
+                    .zip(mean.iter().zip(&std))
+                    .map(|(v, (m, s))| (v - m) / s)
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let (obs, next_obs) = (norm(&data.obs), norm(&data.next_obs));
+
+    let dev = device().autodiff();
+    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let sizes = |i: usize, o: usize| {
+        std::iter::once(i)
+            .chain(cfg.hidden.iter().copied())
+            .chain(std::iter::once(o))
+            .collect::<Vec<_>>()
+    };
+    let actor_cfg = MlpConfig::new(sizes(od, ad), Activation::Relu);
+    let critic_cfg = MlpConfig::new(sizes(od + ad, 1), Activation::Relu);
+    let mut actor = actor_cfg.init(&dev, &mut rng);
+    let mut critics = Critics {
+        q1: critic_cfg.init(&dev, &mut rng),
+        q2: critic_cfg.init(&dev, &mut rng),
+    };
+    let mut actor_t = actor.clone();
+    let (mut q1_t, mut q2_t) = (critics.q1.clone(), critics.q2.clone());
+    let mut actor_opt = AdamConfig::new().init();
+    let mut critic_opt = AdamConfig::new().init();
+    let squash = |x: Tensor<2>| x.tanh() * max_action;
+    let b = cfg.batch_size.min(n);
+    let mut log = Vec::new();
+    let mut last = Td3BcLogRow::default();
+    for it in 1..=cfg.iterations {
+        let idx: Vec<usize> = (0..b).map(|_| rng.random_range(0..n)).collect();
+        let gather = |src: &[f32], w: usize| -> Vec<f32> {
+            idx.iter()
+                .flat_map(|&i| src[i * w..(i + 1) * w].iter().copied())
+                .collect()
+        };
+        let s = t2(gather(&obs, od), b, od, &dev);
+        let a = t2(gather(&data.actions, ad), b, ad, &dev);
+        let r = t2(gather(&data.rewards, 1), b, 1, &dev);
+        let s2 = t2(gather(&next_obs, od), b, od, &dev);
+        let not_done = t2(
+            gather(&data.terminals, 1)
+                .into_iter()
+                .map(|d| 1.0 - d)
+                .collect(),
+            b,
+            1,
+            &dev,
+        );
+        // Critic step.
+        let noise: Vec<f32> = (0..b * ad)
+            .map(|_| {
+                let z: f32 = StandardNormal.sample(&mut rng);
+                (z * cfg.policy_noise * max_action)
+                    .clamp(-cfg.noise_clip * max_action, cfg.noise_clip * max_action)
+            })
+            .collect();
+        let a2 = (squash(actor_t.forward(s2.clone())) + t2(noise, b, ad, &dev))
+            .clamp(-max_action, max_action);
+        let sa2 = Tensor::cat(vec![s2, a2], 1);
+        let target_q = q1_t.forward(sa2.clone()).min_pair(q2_t.forward(sa2));
+        let y = (r + not_done * target_q * cfg.gamma).detach();
+        let sa = Tensor::cat(vec![s.clone(), a.clone()], 1);
+        let (c1, c2) = (critics.q1.forward(sa.clone()), critics.q2.forward(sa));
+        let critic_loss = (c1 - y.clone()).powi_scalar(2).mean() + (c2 - y).powi_scalar(2).mean();
+        last.critic_loss = critic_loss.clone().into_scalar::<f32>();
+        let grads = GradientsParams::from_grads(critic_loss.backward(), &critics);
+        critics = critic_opt.step(cfg.learning_rate, critics, grads);
+        // Delayed actor step and target updates.
+        if it % cfg.policy_freq == 0 {
+            let pi = squash(actor.forward(s.clone()));
+            let q = critics.q1.forward(Tensor::cat(vec![s, pi.clone()], 1));
+            let lambda = cfg.alpha / q.clone().abs().mean().into_scalar::<f32>().max(1e-6);
+            let bc = (pi - a).powi_scalar(2).mean();
+            let actor_loss = q.mean() * (-lambda) + bc.clone();
+            last.actor_loss = actor_loss.clone().into_scalar::<f32>();
+            last.bc_loss = bc.into_scalar::<f32>();
+            let grads = GradientsParams::from_grads(actor_loss.backward(), &actor);
+            actor = actor_opt.step(cfg.learning_rate, actor, grads);
+            polyak(&mut actor_t, &actor, cfg.tau, &dev);
+            polyak(&mut q1_t, &critics.q1, cfg.tau, &dev);
+            polyak(&mut q2_t, &critics.q2, cfg.tau, &dev);
+        }
+        if log_every > 0 && it % log_every == 0 {
+            last.iteration = it;
+            on_log(&last);
+            log.push(last.clone());
+        }
+    }
+    Ok((
+        Td3BcPolicy {
+            actor: actor.valid(),
+            mean,
+            std,
+            max_action,
+            device: device(),
+        },
+        log,
+    ))
+}
+
+/// Undiscounted returns of deterministic episodes, seeds `seed..`.
+pub fn evaluate(
+    policy: &Td3BcPolicy,
+    env: &mut dyn Env,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<f64>> {
+    let mut out = Vec::with_capacity(episodes);
+    for ep in 0..episodes {
+        let (mut obs, _) = env.reset(Some(seed + ep as u64))?;
+        let mut total = 0.0;
+        loop {
+            let v = obs
+                .as_vector()
+                .ok_or_else(|| AlgoError::Invalid("TD3+BC needs vector observations".into()))?;
+            let s = env.step(&Action::Continuous(policy.act(v)))?;
+            total += s.reward;
+            if s.done() {
+                break;
+            }
+            obs = s.obs;
+        }
+        out.push(total);
+    }
+    Ok(out)
+}
