@@ -1,7 +1,7 @@
 //! Evidence run for the backbones issue: collect 10 trajectories with a trained PPO policy (action
 //! means), train TD3+BC on them, and compare returns over 10 evaluation episodes.
 //!
-//!     cargo run --release --example td3_bc_from_ppo -- POLICY_DIR [ENV] [ITERATIONS] [SEED]
+//!     cargo run --release --example td3_bc_from_ppo -- POLICY_DIR [ENV] [ITERATIONS] [SEED] [ALPHA]
 //!
 //! Prints one JSON line: ppo_return (of the collected episodes), td3bc_return, ratio.
 use serl_algos::backbones::ppo::PpoPolicy;
@@ -21,6 +21,7 @@ fn main() -> anyhow::Result<()> {
         .transpose()?
         .unwrap_or(10_000);
     let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(0);
+    let alpha: f32 = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(2.5);
     let mut env = make(env_id)?;
     let (od, ad) = (
         env.observation_space().flat_dim(),
@@ -78,7 +79,7 @@ fn main() -> anyhow::Result<()> {
     let td3bc_return = returns.iter().sum::<f64>() / 10.0;
     println!(
         "{}",
-        serde_json::json!({"env": env_id, "transitions": data.len(), "iterations": iterations, "seed": seed,
+        serde_json::json!({"env": env_id, "transitions": data.len(), "iterations": iterations, "seed": seed, "alpha": alpha,
             "ppo_return": ppo_return, "td3bc_return": td3bc_return, "ratio": td3bc_return / ppo_return,
             "td3bc_returns": returns, "train_s": train_s})
     );
