@@ -4,3 +4,34 @@
 //! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021).
 pub mod ppo;
 pub mod td3_bc;
+
+use crate::error::{AlgoError, Result};
+use serl_envs::{Action, Env};
+
+/// Undiscounted returns of `episodes` episodes (reset seeds `seed`, `seed + 1`, …) with actions
+/// from `act` on the raw vector observation.
+pub fn evaluate_with(
+    env: &mut dyn Env,
+    episodes: usize,
+    seed: u64,
+    act: &mut dyn FnMut(&[f64]) -> Vec<f32>,
+) -> Result<Vec<f64>> {
+    let mut out = Vec::with_capacity(episodes);
+    for ep in 0..episodes {
+        let (mut obs, _) = env.reset(Some(seed + ep as u64))?;
+        let mut total = 0.0;
+        loop {
+            let v = obs.as_vector().ok_or_else(|| {
+                AlgoError::Invalid("this algorithm needs vector observations".into())
+            })?;
+            let s = env.step(&Action::Continuous(act(v)))?;
+            total += s.reward;
+            if s.done() {
+                break;
+            }
+            obs = s.obs;
+        }
+        out.push(total);
+    }
+    Ok(out)
+}

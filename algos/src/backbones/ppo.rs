@@ -498,22 +498,5 @@ pub fn evaluate(
     seed: u64,
 ) -> Result<Vec<f64>> {
     let mut rng = StdRng::seed_from_u64(seed);
-    let mut out = Vec::with_capacity(episodes);
-    for ep in 0..episodes {
-        let (mut obs, _) = env.reset(Some(seed + ep as u64))?;
-        let mut total = 0.0;
-        loop {
-            let v = obs
-                .as_vector()
-                .ok_or_else(|| AlgoError::Invalid("PPO needs vector observations".into()))?;
-            let s = env.step(&Action::Continuous(policy.act(v, true, &mut rng)))?;
-            total += s.reward;
-            if s.done() {
-                break;
-            }
-            obs = s.obs;
-        }
-        out.push(total);
-    }
-    Ok(out)
+    super::evaluate_with(env, episodes, seed, &mut |v| policy.act(v, true, &mut rng))
 }

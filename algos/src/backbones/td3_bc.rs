@@ -18,7 +18,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
-use serl_envs::{Action, Env};
+use serl_envs::Env;
 
 /// TD3+BC's settings (the paper's defaults).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -295,22 +295,5 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
 ) -> Result<Vec<f64>> {
-    let mut out = Vec::with_capacity(episodes);
-    for ep in 0..episodes {
-        let (mut obs, _) = env.reset(Some(seed + ep as u64))?;
-        let mut total = 0.0;
-        loop {
-            let v = obs
-                .as_vector()
-                .ok_or_else(|| AlgoError::Invalid("TD3+BC needs vector observations".into()))?;
-            let s = env.step(&Action::Continuous(policy.act(v)))?;
-            total += s.reward;
-            if s.done() {
-                break;
-            }
-            obs = s.obs;
-        }
-        out.push(total);
-    }
-    Ok(out)
+    super::evaluate_with(env, episodes, seed, &mut |v| policy.act(v))
 }
