@@ -71,6 +71,7 @@ fn main() -> anyhow::Result<()> {
     let cfg = Td3BcConfig {
         iterations,
         seed,
+        alpha,
         ..Td3BcConfig::default()
     };
     let (policy, _) = train(&data, 1.0, &cfg, 0, &mut |_| {})?;
