@@ -102,6 +102,15 @@ fn nets(obs_dim: usize, act_dim: usize, hidden: &[usize]) -> (MlpConfig, MlpConf
     )
 }
 
+/// `clip((x − mean) / √(var + 1e-8), ±clip)`: `NormalizeObservation` followed by clipping, as in
+/// training and acting alike.
+fn normalize_obs(rms: &RunningMeanStd, x: &[f64], clip: f64) -> Vec<f32> {
+    x.iter()
+        .zip(rms.mean.iter().zip(&rms.var))
+        .map(|(v, (m, s))| ((v - m) / (s + 1e-8).sqrt()).clamp(-clip, clip) as f32)
+        .collect()
+}
+
 /// The acting half: a trained Gaussian policy with its observation statistics.
 pub struct PpoPolicy {
     pub actor: Mlp,
@@ -115,12 +124,7 @@ pub struct PpoPolicy {
 impl PpoPolicy {
     /// Normalises and clips a raw observation as during training (statistics frozen).
     pub fn normalize(&self, obs: &[f64]) -> Vec<f32> {
-        obs.iter()
-            .zip(self.obs_rms.mean.iter().zip(&self.obs_rms.var))
-            .map(|(x, (m, v))| {
-                ((x - m) / (v + 1e-8).sqrt()).clamp(-self.obs_clip, self.obs_clip) as f32
-            })
-            .collect()
+        normalize_obs(&self.obs_rms, obs, self.obs_clip)
     }
     /// The action mean for a raw observation.
     pub fn mean(&self, obs: &[f64]) -> Vec<f32> {
@@ -303,14 +307,7 @@ pub fn train(
         .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.max_grad_norm)))
         .init();
     let mut obs_rms = RunningMeanStd::new(obs_dim);
-    let norm = |rms: &RunningMeanStd, x: &[f64]| -> Vec<f32> {
-        x.iter()
-            .zip(rms.mean.iter().zip(&rms.var))
-            .map(|(v, (m, s))| {
-                ((v - m) / (s + 1e-8).sqrt()).clamp(-cfg.obs_clip, cfg.obs_clip) as f32
-            })
-            .collect()
-    };
+    let norm = |rms: &RunningMeanStd, x: &[f64]| normalize_obs(rms, x, cfg.obs_clip);
     let (obs0, _) = env.reset(Some(cfg.seed))?;
     let mut raw = obs0
         .into_vector()

@@ -124,7 +124,7 @@ fn t2(v: Vec<f32>, r: usize, c: usize, d: &Device) -> Tensor<2> {
 }
 
 /// target ← τ·source + (1 − τ)·target, parameter by parameter.
-fn polyak(target: &mut Mlp, source: &Mlp, tau: f32, d: &Device) {
+fn polyak(target: &mut Mlp, source: &Mlp, tau: f32) {
     for (t, s) in target.layers.iter_mut().zip(&source.layers) {
         let w = t.weight.val() * (1.0 - tau) + s.weight.val().detach() * tau;
         t.weight = Param::from_tensor(w.detach());
@@ -133,7 +133,6 @@ fn polyak(target: &mut Mlp, source: &Mlp, tau: f32, d: &Device) {
             t.bias = Some(Param::from_tensor(b.detach()));
         }
     }
-    let _ = d;
 }
 
 /// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
@@ -266,9 +265,9 @@ pub fn train(
             last.bc_loss = bc.into_scalar::<f32>();
             let grads = GradientsParams::from_grads(actor_loss.backward(), &actor);
             actor = actor_opt.step(cfg.learning_rate, actor, grads);
-            polyak(&mut actor_t, &actor, cfg.tau, &dev);
-            polyak(&mut q1_t, &critics.q1, cfg.tau, &dev);
-            polyak(&mut q2_t, &critics.q2, cfg.tau, &dev);
+            polyak(&mut actor_t, &actor, cfg.tau);
+            polyak(&mut q1_t, &critics.q1, cfg.tau);
+            polyak(&mut q2_t, &critics.q2, cfg.tau);
         }
         if log_every > 0 && it % log_every == 0 {
             last.iteration = it;

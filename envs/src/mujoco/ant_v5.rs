@@ -91,9 +91,6 @@ impl Task for AntV5 {
             cfrc_in_obs: self.include_cfrc_ext_in_observation,
         }
     }
-    fn reset_noise_scale(&self) -> f64 {
-        self.reset_noise_scale
-    }
     fn reset_noise(&self, sim: &Sim, rng: &mut StdRng) -> (Vec<f64>, Vec<f64>) {
         noise_uniform_normal(sim, rng, self.reset_noise_scale)
     }

@@ -68,9 +68,6 @@ impl Task for HopperV5 {
             cfrc_in_obs: false,
         }
     }
-    fn reset_noise_scale(&self) -> f64 {
-        self.reset_noise_scale
-    }
     fn reset_noise(&self, sim: &Sim, rng: &mut StdRng) -> (Vec<f64>, Vec<f64>) {
         noise_uniform_uniform(sim, rng, self.reset_noise_scale)
     }

@@ -54,8 +54,6 @@ pub trait Task: Send + Sized + 'static {
     fn from_kwargs(kw: &mut KwReader) -> Result<Self>;
     /// Options for the sensor panel and which of its groups form the default observation.
     fn panel_options(&self) -> PanelOptions;
-    /// Gymnasium's `reset_noise_scale`.
-    fn reset_noise_scale(&self) -> f64;
     /// Draws the reset state around `init_qpos`/`init_qvel` (Gymnasium's `reset_model`).
     fn reset_noise(&self, sim: &Sim, rng: &mut StdRng) -> (Vec<f64>, Vec<f64>);
     /// The coordinate whose finite difference is the forward velocity, read before and after.
