@@ -6,8 +6,9 @@
 //! - [`algos`]: networks, backbones, Lapse and the baselines;
 //! - [`zoo`]: the algorithm registry and the SERL protocol runner.
 //!
-//! This package adds the `serl-bench` binary ([`cli`]).
+//! This package adds the `serl-bench` binary ([`cli`]) and PNG plots ([`plot`]).
 pub mod cli;
+pub mod plot;
 
 pub use serl_algos as algos;
 pub use serl_envs as envs;

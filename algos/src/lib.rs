@@ -4,6 +4,7 @@
 //! backbones and Lapse follow in the backbones and Lapse issues.
 pub mod backbones;
 pub mod error;
+pub mod lapse;
 pub mod nn;
 
 pub use error::{AlgoError, Result};

@@ -1,6 +1,7 @@
 //! The `serl-bench` command line (clap): argument definitions and dispatch.
 mod data_cmd;
 mod env_cmd;
+mod plot_cmd;
 mod train_cmd;
 
 use clap::{Parser, Subcommand};
@@ -14,6 +15,7 @@ use clap::{Parser, Subcommand};
 ///   serl-bench env trace --env Hopper-v5 --state state.json --actions actions.json
 ///   serl-bench train --algo ppo --env hopper --steps 1000000 --seed 1 --out runs/ppo-hopper
 ///   serl-bench eval --policy runs/ppo-hopper --env hopper --episodes 10
+///   serl-bench plot --runs runs/ppo-hopper-s1 runs/ppo-hopper-s2 --smooth 10 --out hopper.png
 ///   serl-bench list evolutions
 ///   serl-bench env describe --env hopper --schedule paper --seed 0
 ///   serl-bench data collect --env hopper --schedule paper --stage 1 --out d1.npz
@@ -38,6 +40,8 @@ pub enum Command {
     Train(train_cmd::TrainArgs),
     /// Evaluate a saved policy with deterministic actions.
     Eval(train_cmd::EvalArgs),
+    /// Plot learning curves of run folders (metrics.csv) as a PNG; seeds of one algo+env merged into mean ± std.
+    Plot(plot_cmd::PlotArgs),
     /// Datasets D_n of paired observations: collect and inspect them.
     #[command(subcommand)]
     Data(data_cmd::DataCommand),
@@ -68,6 +72,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Data(cmd) => data_cmd::run(cmd),
         Command::Train(a) => train_cmd::train(&a),
         Command::Eval(a) => train_cmd::eval(&a),
+        Command::Plot(a) => plot_cmd::run(a),
         Command::List {
             what: ListWhat::Envs,
         } => env_cmd::run(env_cmd::EnvCommand::List),

@@ -4,17 +4,18 @@ use super::env_cmd::EnvArgs;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use serl_algos::backbones::ppo::{self, PpoConfig, PpoLogRow, PpoPolicy};
+use serl_algos::backbones::ppo::{self, PpoLogRow, PpoPolicy};
+use serl_algos::backbones::wocar_ppo::{self, WocarConfig};
 use serl_envs::{Env, make_with, parse_kwargs};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
-const ALGOS: &[&str] = &["ppo"];
+const ALGOS: &[&str] = &["ppo", "wocar-ppo"];
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
-    /// Backbone to train: ppo (wocar-ppo and td3-bc come next).
+    /// Backbone to train: ppo or wocar-ppo (robust PPO with the task's Wocar settings).
     #[arg(long)]
     pub algo: String,
     #[command(flatten)]
@@ -56,6 +57,10 @@ const COLUMNS: &[&str] = &[
     "losses/entropy",
     "losses/approx_kl",
     "losses/clipfrac",
+    "losses/worst_q_loss",
+    "losses/robust_reg",
+    "charts/eps",
+    "charts/kappa_wst",
 ];
 
 fn csv_row(row: &PpoLogRow) -> String {
@@ -94,17 +99,21 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     }
     let kw = parse_kwargs(&a.env.set)?;
     let spec = serl_envs::spec(&a.env.env)?;
-    let cfg = PpoConfig {
-        total_steps: a.steps,
-        seed: a.seed,
-        ..PpoConfig::default()
-    };
+    // Wocar's per-task settings; plain PPO uses their PPO part with the same ε for the robustness
+    // measurement, so the two are compared at the same attack radius.
+    let mut wocar = WocarConfig::for_env(spec.id);
+    wocar.ppo.total_steps = a.steps;
+    wocar.ppo.seed = a.seed;
+    let robust = a.algo == "wocar-ppo";
+    let cfg = wocar.ppo.clone();
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     std::fs::write(
         a.out.join("config.json"),
-        serde_json::to_string_pretty(
-            &serde_json::json!({"algo": a.algo, "env": spec.id, "env_kwargs": a.env.set, "ppo": cfg}),
-        )?,
+        serde_json::to_string_pretty(&if robust {
+            serde_json::json!({"algo": a.algo, "env": spec.id, "env_kwargs": a.env.set, "wocar": wocar})
+        } else {
+            serde_json::json!({"algo": a.algo, "env": spec.id, "env_kwargs": a.env.set, "ppo": cfg})
+        })?,
     )?;
     let mut csv = std::io::BufWriter::new(std::fs::File::create(a.out.join("metrics.csv"))?);
     writeln!(csv, "{}", COLUMNS.join(","))?;
@@ -118,7 +127,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let t0 = Instant::now();
     let mut last_return = None;
     let mut io_err = None;
-    let (policy, log) = ppo::train(spec.id, &kw, &cfg, &mut |row| {
+    let mut on_row = |row: &PpoLogRow| {
         bar.set_position(row.global_step as u64);
         last_return = row.episodic_return.or(last_return);
         bar.set_message(format!(
@@ -129,7 +138,12 @@ pub fn train(a: &TrainArgs) -> Result<()> {
         if let Err(e) = writeln!(csv, "{}", csv_row(row)).and_then(|_| csv.flush()) {
             io_err.get_or_insert(e);
         }
-    })?;
+    };
+    let (policy, log) = if robust {
+        wocar_ppo::train(spec.id, &kw, &wocar, &mut on_row)?
+    } else {
+        ppo::train(spec.id, &kw, &cfg, &mut on_row)?
+    };
     bar.finish_and_clear();
     if let Some(e) = io_err {
         return Err(e).context("writing metrics.csv");
@@ -139,11 +153,13 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let mut env = make_with(spec.id, &kw)?;
     let returns = ppo::evaluate(&policy, env.as_mut(), a.eval_episodes, 1000)?;
     let (m, s) = mean_std(&returns);
+    let rob = wocar_ppo::robustness(&policy, env.as_mut(), a.eval_episodes, wocar.eps, 2000)?;
     let steps_done = log.last().map(|r| r.global_step).unwrap_or(0);
     let summary = serde_json::json!({
         "algo": a.algo, "env": spec.id, "steps": steps_done, "seed": a.seed,
         "final_return": m, "final_return_std": s, "eval_returns": returns,
         "wall_s": wall, "env_steps_per_sec": steps_done as f64 / wall,
+        "robustness": rob,
     });
     std::fs::write(
         a.out.join("summary.json"),

@@ -1,9 +1,11 @@
 //! Learning backbones, one file each, readable top to bottom (CleanRL's style).
 //!
 //! - [`ppo`]: PPO for continuous actions (Schulman et al. 2017), CleanRL/Wocar settings;
+//! - [`wocar_ppo`]: Wocar-PPO (Liang et al. 2022), worst-case-aware robust PPO — Lapse's π_0;
 //! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021).
 pub mod ppo;
 pub mod td3_bc;
+pub mod wocar_ppo;
 
 use crate::error::{AlgoError, Result};
 use serl_envs::{Action, Env};

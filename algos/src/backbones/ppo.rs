@@ -17,6 +17,7 @@
 //! Two differences from CleanRL, both stated: burn clips the gradient norm per parameter tensor,
 //! CleanRL over all parameters jointly; and an episode's end, terminated or truncated, stops
 //! bootstrapping in GAE as in CleanRL (`next_done`).
+use super::wocar_ppo::{QBatch, WocarConfig, WocarState};
 use crate::error::{AlgoError, Result};
 use crate::nn::{Activation, Mlp, MlpConfig, device, load_mlp, save_mlp};
 use burn::grad_clipping::GradientClippingConfig;
@@ -233,6 +234,24 @@ pub struct PpoLogRow {
     pub approx_kl: f32,
     #[serde(rename = "losses/clipfrac")]
     pub clipfrac: f32,
+    /// Wocar-PPO only: the worst-case Q loss, the SGLD regulariser, ε and κ_wst.
+    #[serde(rename = "losses/worst_q_loss")]
+    pub worst_q_loss: Option<f32>,
+    #[serde(rename = "losses/robust_reg")]
+    pub robust_reg: Option<f32>,
+    #[serde(rename = "charts/eps")]
+    pub eps: Option<f32>,
+    #[serde(rename = "charts/kappa_wst")]
+    pub kappa_wst: Option<f32>,
+}
+
+/// (x − mean) / (std + 1e-8) with the unbiased std, as PyTorch's `std()` in CleanRL.
+fn standardize(mut v: Vec<f32>) -> Vec<f32> {
+    let b = v.len() as f32;
+    let m = v.iter().sum::<f32>() / b;
+    let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f32>() / (b - 1.0).max(1.0)).sqrt();
+    v.iter_mut().for_each(|x| *x = (*x - m) / (sd + 1e-8));
+    v
 }
 
 fn t2(v: Vec<f32>, rows: usize, cols: usize, d: &Device) -> Tensor<2> {
@@ -274,6 +293,17 @@ pub fn train(
     cfg: &PpoConfig,
     on_iteration: &mut dyn FnMut(&PpoLogRow),
 ) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
+    train_impl(env_id, kwargs, cfg, None, on_iteration)
+}
+
+/// PPO's loop; with `wocar` it is Wocar-PPO (the three additions of [`super::wocar_ppo`]).
+pub(crate) fn train_impl(
+    env_id: &str,
+    kwargs: &Kwargs,
+    cfg: &PpoConfig,
+    wocar: Option<&WocarConfig>,
+    on_iteration: &mut dyn FnMut(&PpoLogRow),
+) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
     if cfg.num_steps == 0
         || cfg.num_minibatches == 0
         || !cfg.num_steps.is_multiple_of(cfg.num_minibatches)
@@ -302,6 +332,7 @@ pub fn train(
         critic: critic_cfg.init(&train_dev, &mut rng),
         log_std: Param::from_tensor(Tensor::zeros([act_dim], &train_dev)),
     };
+    let mut robust = wocar.map(|w| WocarState::new(w, obs_dim, act_dim, &mut rng));
     let mut opt = AdamConfig::new()
         .with_epsilon(1e-5)
         .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.max_grad_norm)))
@@ -333,6 +364,7 @@ pub fn train(
             .into_data()
             .try_to_vec::<f32>()
             .map_err(|e| AlgoError::Invalid(format!("{e:?}")))?;
+        let (mut next_obs_b, mut term_b) = (Vec::with_capacity(t_n * obs_dim), vec![0f32; t_n]);
         let (mut obs_b, mut act_b, mut logp_b, mut rew_b, mut done_b, mut val_b) = (
             Vec::with_capacity(t_n * obs_dim),
             Vec::with_capacity(t_n * act_dim),
@@ -364,11 +396,24 @@ pub fn train(
                 ep_r.push(r);
                 ep_l.push(l);
             }
-            raw = if s.done() { env.reset(None)?.0 } else { s.obs }
-                .into_vector()
-                .expect("vector observations");
+            term_b[t] = if s.terminated { 1.0 } else { 0.0 };
+            let done = s.done();
+            let step_obs = s.obs.into_vector().expect("vector observations");
+            if done {
+                next_obs_b.extend(norm(&obs_rms, &step_obs));
+                raw = env
+                    .reset(None)?
+                    .0
+                    .into_vector()
+                    .expect("vector observations");
+            } else {
+                raw = step_obs;
+            }
             obs_rms.update(&raw);
             next_obs = norm(&obs_rms, &raw);
+            if !done {
+                next_obs_b.extend_from_slice(&next_obs);
+            }
         }
         // GAE.
         let next_value = acting.critic.forward_one(&next_obs, &plain)[0];
@@ -382,9 +427,40 @@ pub fn train(
             cfg.gae_lambda as f32,
         );
         let ret: Vec<f32> = adv.iter().zip(&val_b).map(|(a, v)| a + v).collect();
+        // Wocar-PPO: worst-case Q on this rollout, then Q̲(s, a) for the robust advantage.
+        let (eps, kappa) = wocar.map_or((0.0, 0.0), |w| {
+            (w.eps_at(it, iterations), w.kappa_wst_at(it, iterations))
+        });
+        let (mut worst_q_loss, mut q_sa) = (None, Vec::new());
+        if let Some(w) = robust.as_mut() {
+            let batch = QBatch {
+                obs: &obs_b,
+                actions: &act_b,
+                rewards: &rew_b,
+                next_obs: &next_obs_b,
+                terminated: &term_b,
+            };
+            worst_q_loss = Some(w.update_q(
+                &acting.actor,
+                &batch,
+                eps,
+                cfg.gamma as f32,
+                cfg.update_epochs,
+                cfg.num_minibatches,
+            ));
+            q_sa = w.q_values(&obs_b, &act_b);
+        }
+        let mut reg_sum = 0f32;
         // Optimise.
         let mut idx: Vec<usize> = (0..t_n).collect();
         let (mut stats, mut n_stats) = ([0f32; 5], 0f32);
+        // Wocar-PPO: the regulariser's adversarial states, found once per rollout against the
+        // actor of the rollout (the public code searches per minibatch; see wocar_ppo.rs).
+        let (mut log_std_now, mut adv_obs) = (Vec::new(), Vec::new());
+        if let (Some(w), true) = (robust.as_mut(), eps > 0.0) {
+            log_std_now = log_std.clone();
+            adv_obs = w.adversarial_states(&acting.actor, &obs_b, &log_std_now, eps);
+        }
         for _ in 0..cfg.update_epochs {
             idx.shuffle(&mut rng);
             for chunk in idx.chunks(mb) {
@@ -398,12 +474,11 @@ pub fn train(
                 let o = t2(gather(&obs_b, obs_dim), b, obs_dim, &train_dev);
                 let a = t2(gather(&act_b, act_dim), b, act_dim, &train_dev);
                 let old_lp = t2(gather(&logp_b, 1), b, 1, &train_dev);
-                let mut av = gather(&adv, 1);
-                let m = av.iter().sum::<f32>() / b as f32;
-                let sd = (av.iter().map(|x| (x - m).powi(2)).sum::<f32>()
-                    / (b as f32 - 1.0).max(1.0))
-                .sqrt();
-                av.iter_mut().for_each(|x| *x = (*x - m) / (sd + 1e-8));
+                let mut av = standardize(gather(&adv, 1));
+                if !q_sa.is_empty() {
+                    let qn = standardize(gather(&q_sa, 1));
+                    av.iter_mut().zip(qn).for_each(|(a, q)| *a += kappa * q);
+                }
                 let adv_t = t2(av, b, 1, &train_dev);
                 let ret_t = t2(gather(&ret, 1), b, 1, &train_dev);
                 let old_v = t2(gather(&val_b, 1), b, 1, &train_dev);
@@ -430,8 +505,19 @@ pub fn train(
                     (v - ret_t).powi_scalar(2).mean() * 0.5
                 };
                 let entropy = (log_std + 0.5 + 0.5 * LN_2PI).sum();
-                let loss =
+                let mut loss =
                     pg_loss.clone() - entropy.clone() * cfg.ent_coef + v_loss.clone() * cfg.vf_coef;
+                if let (Some(w), true) = (robust.as_ref(), eps > 0.0) {
+                    let reg = w.regulariser(
+                        &model.actor,
+                        &gather(&obs_b, obs_dim),
+                        &gather(&adv_obs, obs_dim),
+                        &log_std_now,
+                    );
+                    let k = w.cfg.kappa_reg;
+                    reg_sum += reg.clone().into_scalar::<f32>();
+                    loss = loss + reg * k;
+                }
                 // Diagnostics, as CleanRL logs them.
                 let approx_kl = ((ratio.clone() - 1.0) - log_ratio).mean();
                 let clipfrac = (ratio - 1.0)
@@ -463,6 +549,10 @@ pub fn train(
             entropy: stats[2] / n_stats,
             approx_kl: stats[3] / n_stats,
             clipfrac: stats[4] / n_stats,
+            worst_q_loss,
+            robust_reg: wocar.map(|_| reg_sum / n_stats),
+            eps: wocar.map(|_| eps),
+            kappa_wst: wocar.map(|_| kappa),
         };
         on_iteration(&row);
         log.push(row);

@@ -11,7 +11,7 @@
 //! The Lapse variant (β schedule and the smoothing term, paper Eq. 6–7 and 41) builds on this file.
 use crate::error::{AlgoError, Result};
 use crate::nn::{Activation, Mlp, MlpConfig, device};
-use burn::module::{Module, Param};
+use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::rngs::StdRng;
@@ -121,18 +121,6 @@ struct Critics {
 
 fn t2(v: Vec<f32>, r: usize, c: usize, d: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v, [r, c]), d)
-}
-
-/// target ← τ·source + (1 − τ)·target, parameter by parameter.
-fn polyak(target: &mut Mlp, source: &Mlp, tau: f32) {
-    for (t, s) in target.layers.iter_mut().zip(&source.layers) {
-        let w = t.weight.val() * (1.0 - tau) + s.weight.val().detach() * tau;
-        t.weight = Param::from_tensor(w.detach());
-        if let (Some(tb), Some(sb)) = (&t.bias, &s.bias) {
-            let b = tb.val() * (1.0 - tau) + sb.val().detach() * tau;
-            t.bias = Some(Param::from_tensor(b.detach()));
-        }
-    }
 }
 
 /// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
@@ -265,9 +253,9 @@ pub fn train(
             last.bc_loss = bc.into_scalar::<f32>();
             let grads = GradientsParams::from_grads(actor_loss.backward(), &actor);
             actor = actor_opt.step(cfg.learning_rate, actor, grads);
-            polyak(&mut actor_t, &actor, cfg.tau);
-            polyak(&mut q1_t, &critics.q1, cfg.tau);
-            polyak(&mut q2_t, &critics.q2, cfg.tau);
+            actor_t.polyak_from(&actor, cfg.tau);
+            q1_t.polyak_from(&critics.q1, cfg.tau);
+            q2_t.polyak_from(&critics.q2, cfg.tau);
         }
         if log_every > 0 && it % log_every == 0 {
             last.iteration = it;

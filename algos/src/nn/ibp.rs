@@ -79,3 +79,38 @@ impl Mlp {
         ibp_bounds(&self.weights(), self.activation(), input)
     }
 }
+
+impl Mlp {
+    /// Batched IBP on tensors (one box per row), in the network's own float type: the same
+    /// propagation as [`ibp_bounds`], for the thousands of boxes per iteration of Wocar-PPO.
+    pub fn ibp_batch(
+        &self,
+        lower: burn::tensor::Tensor<2>,
+        upper: burn::tensor::Tensor<2>,
+    ) -> (burn::tensor::Tensor<2>, burn::tensor::Tensor<2>) {
+        let n = self.layers.len();
+        let (mut lo, mut hi) = (lower, upper);
+        for (k, l) in self.layers.iter().enumerate() {
+            let mu = (lo.clone() + hi.clone()) * 0.5;
+            let r = (hi - lo) * 0.5;
+            let w = l.weight.val();
+            let mut m = mu.matmul(w.clone());
+            if let Some(b) = &l.bias {
+                m = m + b.val().unsqueeze::<2>();
+            }
+            let rad = r.matmul(w.abs());
+            lo = m.clone() - rad.clone();
+            hi = m + rad;
+            if k + 1 < n {
+                (lo, hi) = match self.activation {
+                    Activation::Tanh => (super::mlp::tanh(lo), super::mlp::tanh(hi)),
+                    Activation::Relu => (
+                        burn::tensor::activation::relu(lo),
+                        burn::tensor::activation::relu(hi),
+                    ),
+                };
+            }
+        }
+        (lo, hi)
+    }
+}

@@ -1,7 +1,7 @@
 //! A multi-layer perceptron with run-time sizes.
 use burn::module::{Module, Param};
 use burn::nn::{Linear, LinearConfig};
-use burn::tensor::activation::{relu, tanh};
+use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::DMatrix;
 use rand::Rng;
@@ -124,6 +124,14 @@ fn orthogonal(rows: usize, cols: usize, gain: f64, rng: &mut StdRng) -> Vec<f32>
     out
 }
 
+/// tanh(x) = 1 − 2 / (e^{2x} + 1), as tensor operations. The flex backend evaluates `tanh` with
+/// the C library's scalar `tanhf` (≈ 10–30 ns per element, a third of PPO's run time in a profile);
+/// this form costs ≈ 5 ns (measured by `cargo run --release --example tanh_bench`). It saturates
+/// to ±1 exactly for large |x| (e^{2x} = ∞ or 0) and differs from `tanhf` by ≤ 1.8e-7 absolute.
+pub fn tanh(x: Tensor<2>) -> Tensor<2> {
+    ((x * 2.0).exp() + 1.0).recip() * (-2.0) + 1.0
+}
+
 /// The network: Linear → activation → … → Linear (no activation on the output).
 #[derive(Module, Debug)]
 pub struct Mlp {
@@ -174,6 +182,55 @@ impl Mlp {
                 (w, b)
             })
             .collect()
+    }
+    /// Forward pass on a batch together with the gradient of a loss with respect to the *input*,
+    /// by hand-written backpropagation (no autodiff graph, no parameter gradients): `dl_dy` maps
+    /// the output `y` to ∂L/∂y and the result is (y, ∂L/∂x). Used by the inner maximisations of
+    /// Wocar-PPO (worst actions for Q, SGLD states for the policy) and by Lapse's attacks, where
+    /// only input gradients are needed.
+    pub fn forward_input_grad(
+        &self,
+        x: Tensor<2>,
+        dl_dy: &dyn Fn(&Tensor<2>) -> Tensor<2>,
+    ) -> (Tensor<2>, Tensor<2>) {
+        let n = self.layers.len();
+        let mut acts = Vec::with_capacity(n);
+        let mut h = x;
+        for (k, l) in self.layers.iter().enumerate() {
+            h = l.forward(h);
+            if k + 1 < n {
+                h = match self.activation {
+                    Activation::Tanh => tanh(h),
+                    Activation::Relu => relu(h),
+                };
+                acts.push(h.clone());
+            }
+        }
+        let y = h;
+        let mut g = dl_dy(&y);
+        for k in (0..n).rev() {
+            g = g.matmul(self.layers[k].weight.val().transpose());
+            if k > 0 {
+                let a = &acts[k - 1];
+                g = match self.activation {
+                    Activation::Tanh => g * (a.clone().powi_scalar(2).neg() + 1.0),
+                    Activation::Relu => g * a.clone().greater_elem(0.0).float(),
+                };
+            }
+        }
+        (y, g)
+    }
+    /// Polyak averaging, parameter by parameter: self ← τ·source + (1 − τ)·self (target networks;
+    /// τ = 1 is a hard copy). The result holds no autodiff graph.
+    pub fn polyak_from(&mut self, source: &Mlp, tau: f32) {
+        for (t, s) in self.layers.iter_mut().zip(&source.layers) {
+            let w = t.weight.val() * (1.0 - tau) + s.weight.val().detach() * tau;
+            t.weight = Param::from_tensor(w.detach());
+            if let (Some(tb), Some(sb)) = (&t.bias, &s.bias) {
+                let b = tb.val() * (1.0 - tau) + sb.val().detach() * tau;
+                t.bias = Some(Param::from_tensor(b.detach()));
+            }
+        }
     }
     /// Forward pass on one input given as f32 values, without autodiff (acting with batch 1).
     pub fn forward_one(&self, x: &[f32], device: &Device) -> Vec<f32> {
