@@ -2,13 +2,20 @@
 mod data_cmd;
 mod env_cmd;
 mod plot_cmd;
+pub mod run_cmd;
 mod train_cmd;
 
 use clap::{Parser, Subcommand};
 
 /// serl-bench: state-evolvable reinforcement learning on Gymnasium-exact MuJoCo tasks.
 ///
-/// Examples:
+/// The main job (no subcommand): run the SERL protocol for an algorithm on a task —
+///   serl-bench --algo lapse --env hopper
+///   serl-bench --algo lapse --env hopper --preset quick --seeds 0,1,2 --out runs/quick
+///   serl-bench --algo lapse --env hopper --no-recon          (ablations: --no-offline, --no-robust, --fixed-kappa 0.5)
+///   serl-bench report runs/lapse-hopper runs/offline-hopper --plot table.png
+///
+/// Other examples:
 ///   serl-bench env list
 ///   serl-bench env info --env hopper
 ///   serl-bench env bench --env hopper --steps 200000
@@ -20,10 +27,19 @@ use clap::{Parser, Subcommand};
 ///   serl-bench env describe --env hopper --schedule paper --seed 0
 ///   serl-bench data collect --env hopper --schedule paper --stage 1 --out d1.npz
 #[derive(Parser, Debug)]
-#[command(name = "serl-bench", version, about, long_about, verbatim_doc_comment)]
+#[command(
+    name = "serl-bench",
+    version,
+    about,
+    long_about,
+    verbatim_doc_comment,
+    args_conflicts_with_subcommands = true
+)]
 pub struct Cli {
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub run: run_cmd::RunArgs,
 }
 
 #[derive(Subcommand, Debug)]
@@ -40,6 +56,8 @@ pub enum Command {
     Train(train_cmd::TrainArgs),
     /// Evaluate a saved policy with deterministic actions.
     Eval(train_cmd::EvalArgs),
+    /// Table 1 style Markdown table (mean ± std of the normalised score) of finished run folders.
+    Report(run_cmd::ReportArgs),
     /// Plot learning curves of run folders (metrics.csv) as a PNG; seeds of one algo+env merged into mean ± std.
     Plot(plot_cmd::PlotArgs),
     /// Datasets D_n of paired observations: collect and inspect them.
@@ -51,12 +69,20 @@ pub enum Command {
 pub enum ListWhat {
     Envs,
     Evolutions,
+    Algos,
 }
 
-/// Parses the command line, runs it, and turns errors into a message and exit code 1.
+/// Parses the command line, runs it with the built-in algorithms, and turns errors into a message
+/// and exit code 1.
 pub fn main() -> std::process::ExitCode {
+    main_with(serl_zoo::Zoo::builtin())
+}
+
+/// As [`main`], with the algorithms of `zoo`: the entry point for crates that register algorithms
+/// of their own (see examples/plugin_algo.rs).
+pub fn main_with(zoo: serl_zoo::Zoo) -> std::process::ExitCode {
     let cli = Cli::parse();
-    match run(cli) {
+    match run_with(&zoo, cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -65,9 +91,25 @@ pub fn main() -> std::process::ExitCode {
     }
 }
 
-/// Runs a parsed command line.
+/// Runs a parsed command line with the built-in algorithms.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {
+    run_with(&serl_zoo::Zoo::builtin(), cli)
+}
+
+/// Runs a parsed command line with the algorithms of `zoo`.
+pub fn run_with(zoo: &serl_zoo::Zoo, cli: Cli) -> anyhow::Result<()> {
+    let Some(command) = cli.command else {
+        return run_cmd::run(zoo, &cli.run);
+    };
+    match command {
+        Command::Report(a) => run_cmd::report(&a),
+        Command::List {
+            what: ListWhat::Algos,
+        } => {
+            println!("algorithms (serl-bench --algo NAME --env ID):");
+            run_cmd::list_algos(zoo);
+            Ok(())
+        }
         Command::Env(cmd) => env_cmd::run(cmd),
         Command::Data(cmd) => data_cmd::run(cmd),
         Command::Train(a) => train_cmd::train(&a),

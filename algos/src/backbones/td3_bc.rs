@@ -8,9 +8,15 @@
 //! - actor and twin critics 256-256 ReLU, actor output a_max·tanh; Adam 3e-4, batch 256;
 //! - states normalised with the dataset's mean and std (+1e-3).
 //!
-//! The Lapse variant (β schedule and the smoothing term, paper Eq. 6–7 and 41) builds on this file.
+//! The Lapse variant (paper Eq. 6–7 and 41) is this file with two settings: `alpha` set to the stage's
+//! β_{n+1} = β_max(1 − exp(−τ n)) (see `lapse::offline`), and the policy-smoothing term
+//! `smoothing_weight` · E_s max_{k} ‖π(s) − π(s + δ_k)‖² over `smoothing_samples` perturbations
+//! δ_k ~ U[−ε, ε]^d shared across the batch, ε = `smoothing_eps` · mean|s| over the dataset (raw
+//! units; RORL's policy term as in the authors' code, which uses 20 samples on the whole batch of
+//! 256 — here by default 10 samples on the first 64 states of each batch, a quarter of the cost of
+//! one actor step; both are settings).
 use crate::error::{AlgoError, Result};
-use crate::nn::{Activation, Mlp, MlpConfig, device};
+use crate::nn::{Activation, Mlp, MlpConfig, device, load_mlp, save_mlp};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -19,6 +25,9 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 use serl_envs::Env;
+use std::path::Path;
+
+const POLICY_FORMAT: &str = "serl-bench/td3-bc-policy/1";
 
 /// TD3+BC's settings (the paper's defaults).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -34,6 +43,13 @@ pub struct Td3BcConfig {
     pub alpha: f32,
     pub learning_rate: f64,
     pub hidden: Vec<usize>,
+    /// Weight of the Lapse smoothing term (0 = plain TD3+BC; Lapse 0.1).
+    pub smoothing_weight: f32,
+    /// ε of the smoothing perturbations, relative to the dataset's mean |s| (Lapse 0.001).
+    pub smoothing_eps: f32,
+    pub smoothing_samples: usize,
+    /// States of each batch the smoothing term is computed on.
+    pub smoothing_batch: usize,
     pub seed: u64,
 }
 
@@ -50,6 +66,10 @@ impl Default for Td3BcConfig {
             alpha: 2.5,
             learning_rate: 3e-4,
             hidden: vec![256, 256],
+            smoothing_weight: 0.0,
+            smoothing_eps: 0.001,
+            smoothing_samples: 10,
+            smoothing_batch: 64,
             seed: 0,
         }
     }
@@ -80,6 +100,7 @@ impl Transitions {
 /// The trained actor with the dataset's state statistics.
 pub struct Td3BcPolicy {
     pub actor: Mlp,
+    pub actor_config: MlpConfig,
     pub mean: Vec<f32>,
     pub std: Vec<f32>,
     pub max_action: f32,
@@ -87,6 +108,90 @@ pub struct Td3BcPolicy {
 }
 
 impl Td3BcPolicy {
+    pub fn obs_dim(&self) -> usize {
+        self.mean.len()
+    }
+    /// Stored parameters (weights and biases of the actor).
+    pub fn parameter_count(&self) -> usize {
+        self.actor
+            .weights()
+            .iter()
+            .map(|(w, b)| w.len() + b.len())
+            .sum()
+    }
+    /// Writes `actor.mlp` and `policy.json` (state statistics, max action) into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        let err = |e: std::io::Error| AlgoError::Checkpoint {
+            path: dir.display().to_string(),
+            message: e.to_string(),
+        };
+        std::fs::create_dir_all(dir).map_err(err)?;
+        save_mlp(
+            &dir.join("actor.mlp"),
+            "td3_bc/actor",
+            &self.actor_config,
+            &self.actor,
+        )?;
+        let meta = serde_json::json!({
+            "format": POLICY_FORMAT, "actor": self.actor_config, "mean": self.mean,
+            "std": self.std, "max_action": self.max_action,
+        });
+        std::fs::write(
+            dir.join("policy.json"),
+            serde_json::to_string_pretty(&meta).expect("json"),
+        )
+        .map_err(err)
+    }
+    /// Reads a policy saved by [`save`](Self::save) for `obs_dim` observations, `act_dim` actions.
+    pub fn load(dir: &Path, obs_dim: usize, act_dim: usize) -> Result<Td3BcPolicy> {
+        let file = dir.join("policy.json");
+        let bad = |m: String| AlgoError::Checkpoint {
+            path: file.display().to_string(),
+            message: m,
+        };
+        let text = std::fs::read_to_string(&file).map_err(|e| bad(format!("cannot read: {e}")))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
+        if v["format"] != POLICY_FORMAT {
+            return Err(bad(format!(
+                "format {}, expected {POLICY_FORMAT}",
+                v["format"]
+            )));
+        }
+        let cfg: MlpConfig =
+            serde_json::from_value(v["actor"].clone()).map_err(|e| bad(e.to_string()))?;
+        let mean: Vec<f32> =
+            serde_json::from_value(v["mean"].clone()).map_err(|e| bad(e.to_string()))?;
+        let std: Vec<f32> =
+            serde_json::from_value(v["std"].clone()).map_err(|e| bad(e.to_string()))?;
+        let max_action = v["max_action"]
+            .as_f64()
+            .ok_or_else(|| bad("no max_action".into()))? as f32;
+        if cfg.sizes.first() != Some(&obs_dim)
+            || cfg.sizes.last() != Some(&act_dim)
+            || mean.len() != obs_dim
+            || std.len() != obs_dim
+        {
+            return Err(bad(format!(
+                "policy for {} observations and {} actions, expected {obs_dim} and {act_dim}",
+                cfg.sizes.first().unwrap_or(&0),
+                cfg.sizes.last().unwrap_or(&0)
+            )));
+        }
+        if std.iter().any(|s| !(s.is_finite() && *s > 0.0)) || mean.iter().any(|m| !m.is_finite()) {
+            return Err(bad("non-finite or non-positive state statistics".into()));
+        }
+        let device = device();
+        let actor = load_mlp(&dir.join("actor.mlp"), "td3_bc/actor", &cfg, &device)?;
+        Ok(Td3BcPolicy {
+            actor,
+            actor_config: cfg,
+            mean,
+            std,
+            max_action,
+            device,
+        })
+    }
     pub fn act(&self, obs: &[f64]) -> Vec<f32> {
         let x: Vec<f32> = obs
             .iter()
@@ -111,6 +216,8 @@ pub struct Td3BcLogRow {
     pub actor_loss: f32,
     #[serde(rename = "losses/bc_loss")]
     pub bc_loss: f32,
+    #[serde(rename = "losses/smoothing_loss")]
+    pub smoothing_loss: f32,
 }
 
 #[derive(Module, Debug)]
@@ -179,6 +286,10 @@ pub fn train(
             .collect()
     };
     let (obs, next_obs) = (norm(&data.obs), norm(&data.next_obs));
+    // Smoothing radius in raw units, per dimension in normalised units: ε / std_j.
+    let raw_eps =
+        cfg.smoothing_eps * data.obs.iter().map(|v| v.abs()).sum::<f32>() / (n * od) as f32;
+    let smooth_radius: Vec<f32> = std.iter().map(|s| raw_eps / s).collect();
 
     let dev = device().autodiff();
     let mut rng = StdRng::seed_from_u64(cfg.seed);
@@ -248,7 +359,27 @@ pub fn train(
             let q = critics.q1.forward(Tensor::cat(vec![s, pi.clone()], 1));
             let lambda = cfg.alpha / q.clone().abs().mean().into_scalar::<f32>().max(1e-6);
             let bc = (pi - a).powi_scalar(2).mean();
-            let actor_loss = q.mean() * (-lambda) + bc.clone();
+            let mut actor_loss = q.mean() * (-lambda) + bc.clone();
+            if cfg.smoothing_weight > 0.0 && cfg.smoothing_samples > 0 {
+                let (bs, k) = (cfg.smoothing_batch.clamp(1, b), cfg.smoothing_samples);
+                let sub = t2(gather(&obs, od)[..bs * od].to_vec(), bs, od, &dev);
+                let delta: Vec<f32> = (0..k)
+                    .flat_map(|_| {
+                        smooth_radius
+                            .iter()
+                            .map(|r| rng.random_range(-1.0f32..=1.0) * r)
+                            .collect::<Vec<_>>()
+                    })
+                    .collect();
+                // Rows (i, k): state i perturbed by δ_k.
+                let tiled = sub.clone().unsqueeze_dim::<3>(1).repeat_dim(1, k);
+                let pert = tiled + t2(delta, k, od, &dev).unsqueeze_dim::<3>(0);
+                let pi_s = squash(actor.forward(sub)).unsqueeze_dim::<3>(1);
+                let pi_p = squash(actor.forward(pert.reshape([bs * k, od]))).reshape([bs, k, ad]);
+                let smooth = (pi_p - pi_s).powi_scalar(2).sum_dim(2).max_dim(1).mean();
+                last.smoothing_loss = smooth.clone().into_scalar::<f32>();
+                actor_loss = actor_loss + smooth * cfg.smoothing_weight;
+            }
             last.actor_loss = actor_loss.clone().into_scalar::<f32>();
             last.bc_loss = bc.into_scalar::<f32>();
             let grads = GradientsParams::from_grads(actor_loss.backward(), &actor);
@@ -266,6 +397,7 @@ pub fn train(
     Ok((
         Td3BcPolicy {
             actor: actor.valid(),
+            actor_config: actor_cfg,
             mean,
             std,
             max_action,

@@ -1,4 +1,188 @@
 //! Lapse (the paper's §3): reconstruction g_n (Eq. 1–3), the offline adaptive policy (Eq. 6–7, 41),
 //! the adaptive weight κ (Eq. 9) and the recursive ensemble with pruning (Eq. 8, appendix D.3).
-//! One file per component.
+//! One file per component; [`adapt`] runs one stage of Alg. 3 with them.
+pub mod ensemble;
+pub mod kappa;
+pub mod offline;
 pub mod reconstruction;
+
+use crate::backbones::td3_bc::{self, Td3BcConfig};
+use crate::error::{AlgoError, Result};
+pub use ensemble::{LapsePolicy, StagePolicy};
+pub use kappa::Divergence;
+use reconstruction::ReconConfig;
+use serde::{Deserialize, Serialize};
+use serl_evolutions::dataset::Dataset;
+use std::collections::BTreeMap;
+
+/// Everything Lapse's adaptation needs (Table 3 defaults), and the ablation switches of Figure 5/12.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LapseConfig {
+    pub recon: ReconConfig,
+    pub offline: Td3BcConfig,
+    /// β_max and τ of Eq. 7.
+    pub beta_max: f32,
+    pub tau_adapt: f32,
+    pub divergence: Divergence,
+    /// Pruning threshold on the occupancy weights (appendix D.3; 0 keeps everything).
+    pub prune_threshold: f64,
+    /// `--no-recon`: no reconstruction path (κ = 0, π = π^off).
+    pub no_recon: bool,
+    /// `--no-offline`: no offline policy (κ = 1, π = π_n ∘ g_n).
+    pub no_offline: bool,
+    /// `--fixed-kappa K`: κ = K at every stage instead of Eq. 9.
+    pub fixed_kappa: Option<f64>,
+}
+
+impl Default for LapseConfig {
+    fn default() -> Self {
+        Self {
+            recon: ReconConfig::default(),
+            offline: offline::lapse_td3_bc(),
+            beta_max: 2.5,
+            tau_adapt: 0.5,
+            divergence: Divergence::Kl,
+            prune_threshold: 0.2,
+            no_recon: false,
+            no_offline: false,
+            fixed_kappa: None,
+        }
+    }
+}
+
+impl LapseConfig {
+    pub fn validate(&self) -> Result<()> {
+        if self.no_recon && self.no_offline {
+            return Err(AlgoError::Invalid(
+                "lapse: --no-recon and --no-offline together leave no policy".into(),
+            ));
+        }
+        if let Some(k) = self.fixed_kappa
+            && !(0.0..=1.0).contains(&k)
+        {
+            return Err(AlgoError::Invalid(format!(
+                "lapse: fixed_kappa must be in [0, 1], got {k}"
+            )));
+        }
+        if !(0.0..1.0).contains(&self.prune_threshold) {
+            return Err(AlgoError::Invalid(format!(
+                "lapse: prune_threshold must be in [0, 1), got {}",
+                self.prune_threshold
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// One stage of Lapse (Alg. 3, lines 4–8) from D_n alone: g_n, π^off_{n+1} with β_{n+1}, κ_{n+1}
+/// (Eq. 9 with `j_ratio` = J_n(π_n)/J_0(π_0)), and the new ensemble member. `n` is the index of
+/// the evolution (0 for the first). `seed` seeds both trainings. Returns the stage's scalars:
+/// `kappa`, `beta`, `recon/final_loss`, `offline/critic_loss`, `offline/bc_loss`,
+/// `offline/smoothing_loss`, `divergence/recon`, `divergence/offline`.
+pub fn adapt(
+    policy: &mut LapsePolicy,
+    cfg: &LapseConfig,
+    data: &Dataset,
+    n: usize,
+    j_ratio: f64,
+    seed: u64,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<BTreeMap<String, f64>> {
+    cfg.validate()?;
+    let mut report = BTreeMap::new();
+    let old = offline::rows(&data.obs)?;
+    let new = offline::rows(&data.obs_next_stage)?;
+    let rows = data.len();
+    let (od, nd) = (old.len() / rows.max(1), new.len() / rows.max(1));
+    if od != policy.obs_dim() {
+        return Err(AlgoError::Invalid(format!(
+            "D_{n} was collected on {od} observations, the policy acts on {}",
+            policy.obs_dim()
+        )));
+    }
+    let ad = data.meta.action_dim;
+    let sigma = policy.sigma().to_vec();
+    // Reconstruction g_n: s_{n+1} → s_n (Eq. 1–3).
+    let recon = if cfg.no_recon {
+        None
+    } else {
+        let rc = ReconConfig {
+            seed,
+            ..cfg.recon.clone()
+        };
+        let total = rc.iterations.max(1) as f64;
+        let every = (rc.iterations / 20).max(1);
+        let (g, log) = reconstruction::train(new, old, nd, od, &rc, every, &mut |r| {
+            progress("reconstruction", r.iteration as f64 / total)
+        })?;
+        if let Some(last) = log.last() {
+            report.insert("recon/final_loss".into(), last.recon_loss as f64);
+        }
+        Some(g)
+    };
+    // Offline policy π^off_{n+1} (Eq. 6–7, 41).
+    let beta = offline::beta(n, cfg.beta_max, cfg.tau_adapt);
+    report.insert("beta".into(), beta as f64);
+    let off = if cfg.no_offline {
+        None
+    } else {
+        let tc = Td3BcConfig {
+            alpha: beta,
+            seed: seed.wrapping_add(1),
+            ..cfg.offline.clone()
+        };
+        let t = offline::transitions(data, true)?;
+        let total = tc.iterations.max(1) as f64;
+        let every = (tc.iterations / 20).max(1);
+        let (p, log) = td3_bc::train(&t, policy.max_action(), &tc, every, &mut |r| {
+            progress("offline", r.iteration as f64 / total)
+        })?;
+        if let Some(last) = log.last() {
+            report.insert("offline/critic_loss".into(), last.critic_loss as f64);
+            report.insert("offline/bc_loss".into(), last.bc_loss as f64);
+            report.insert("offline/smoothing_loss".into(), last.smoothing_loss as f64);
+        }
+        Some(p)
+    };
+    // κ_{n+1} (Eq. 9): divergences from the behaviour actions of D_n.
+    let mut pred_recon = Vec::with_capacity(rows * ad);
+    let mut pred_off = Vec::with_capacity(rows * ad);
+    if let Some(g) = &recon {
+        let back = g.reconstruct_batch(new)?;
+        for r in back.chunks(od) {
+            pred_recon.extend(policy.act(r)?);
+        }
+    }
+    if let Some(p) = &off {
+        for r in new.chunks(nd) {
+            pred_off.extend(p.act(r));
+        }
+    }
+    let kappa = match (&recon, &off) {
+        (None, _) => 0.0,
+        (_, None) => 1.0,
+        _ => {
+            let d_r = kappa::divergence(cfg.divergence, &pred_recon, &data.actions, &sigma);
+            let d_o = kappa::divergence(cfg.divergence, &pred_off, &data.actions, &sigma);
+            report.insert("divergence/recon".into(), d_r);
+            report.insert("divergence/offline".into(), d_o);
+            cfg.fixed_kappa
+                .unwrap_or_else(|| kappa::kappa(j_ratio, d_r, d_o))
+        }
+    };
+    report.insert("kappa".into(), kappa);
+    policy.push(StagePolicy {
+        recon,
+        offline: off,
+        kappa,
+        obs_dim: nd,
+    });
+    policy.prune(cfg.prune_threshold);
+    report.insert("ensemble/members".into(), policy.active_members() as f64);
+    report.insert(
+        "ensemble/parameters".into(),
+        policy.parameter_count() as f64,
+    );
+    Ok(report)
+}

@@ -1,0 +1,335 @@
+//! The recursive ensemble (paper §3.3, Eq. 8) and its pruning (appendix D.3, Alg. 4):
+//! π_{n+1}(s_{n+1}) = κ_{n+1} · π_n(g_n(s_{n+1})) + (1 − κ_{n+1}) · π^off_{n+1}(s_{n+1}), actions blended
+//! linearly, recursively down to π_0. Unrolled, π_N is a weighted sum of its members — π_0 with
+//! weight Π_{j≥1} κ_j and each π^off_i with weight (1 − κ_i) Π_{j>i} κ_j — each reached through the
+//! chain of reconstructors g_{i} ∘ … ∘ g_{N−1}. Pruning keeps the members whose weight is at least
+//! the threshold (0.2), renormalises their weights, and frees the networks nobody needs any more
+//! (pruned offline policies, and reconstructors below the lowest kept member), which is what
+//! Table 4's storage and inference-time figures measure.
+use crate::backbones::ppo::PpoPolicy;
+use crate::backbones::td3_bc::Td3BcPolicy;
+use crate::error::{AlgoError, Result};
+use crate::lapse::reconstruction::Reconstructor;
+use std::path::Path;
+
+/// What one adaptation added: g_n (S_{n+1} → S_n), π^off_{n+1} on S_{n+1} and κ_{n+1}.
+pub struct StagePolicy {
+    pub recon: Option<Reconstructor>,
+    pub offline: Option<Td3BcPolicy>,
+    pub kappa: f64,
+    /// Size of S_{n+1}.
+    pub obs_dim: usize,
+}
+
+/// π_n: π_0 and the stages added since, with the members still alive after pruning.
+pub struct LapsePolicy {
+    pub pi0: PpoPolicy,
+    pub stages: Vec<StagePolicy>,
+    /// alive[0] = π_0, alive[i] = π^off_i.
+    alive: Vec<bool>,
+    sigma: Vec<f32>,
+    max_action: f32,
+}
+
+impl LapsePolicy {
+    /// π_0 alone; `max_action` bounds the offline actors' outputs.
+    pub fn new(pi0: PpoPolicy, max_action: f32) -> Self {
+        let sigma = pi0.log_std.iter().map(|l| l.exp()).collect();
+        Self {
+            pi0,
+            stages: Vec::new(),
+            alive: vec![true],
+            sigma,
+            max_action,
+        }
+    }
+    /// π_0's action standard deviations (for the KL divergence of κ).
+    pub fn sigma(&self) -> &[f32] {
+        &self.sigma
+    }
+    pub fn max_action(&self) -> f32 {
+        self.max_action
+    }
+    /// Size of the observation π_n acts on (S_n).
+    pub fn obs_dim(&self) -> usize {
+        self.stages
+            .last()
+            .map_or(self.pi0.obs_rms.mean.len(), |s| s.obs_dim)
+    }
+    pub fn push(&mut self, stage: StagePolicy) {
+        self.alive.push(stage.offline.is_some());
+        self.stages.push(stage);
+    }
+
+    /// Unnormalised weights of the members (Eq. 8 unrolled), zero for pruned members.
+    pub fn raw_weights(&self) -> Vec<f64> {
+        let n = self.stages.len();
+        let mut w = vec![0.0; n + 1];
+        let mut tail = 1.0; // Π_{j>i} κ_j
+        for i in (0..=n).rev() {
+            w[i] = if i == 0 {
+                tail
+            } else {
+                (1.0 - self.stages[i - 1].kappa) * tail
+            };
+            if i > 0 {
+                tail *= self.stages[i - 1].kappa;
+            }
+        }
+        w.iter()
+            .zip(&self.alive)
+            .map(|(w, a)| if *a { *w } else { 0.0 })
+            .collect()
+    }
+
+    /// Normalised weights of the live members.
+    pub fn weights(&self) -> Vec<f64> {
+        let w = self.raw_weights();
+        let total: f64 = w.iter().sum();
+        if total > 0.0 {
+            w.iter().map(|x| x / total).collect()
+        } else {
+            w
+        }
+    }
+
+    /// Alg. 4: drop members whose normalised weight is below `threshold` (keeping at least the
+    /// heaviest), and free the networks no live member needs.
+    pub fn prune(&mut self, threshold: f64) {
+        let w = self.weights();
+        let best = w
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map_or(0, |(i, _)| i);
+        for (i, wi) in w.iter().enumerate() {
+            if self.alive[i] && (*wi < threshold || *wi == 0.0) && i != best {
+                self.alive[i] = false;
+            }
+        }
+        // The newest stage's networks stay in memory (not in the ensemble) until the next stage,
+        // so that π^recon and π^off of this stage can still be evaluated (Figure 4).
+        let newest = self.alive.len() - 1;
+        for i in 1..newest {
+            if !self.alive[i] {
+                self.stages[i - 1].offline = None;
+            }
+        }
+        // Reconstructor g_k (stored at stages[k]) maps S_{k+1} → S_k: needed iff a live member
+        // sits at index ≤ k.
+        let lowest = self.alive.iter().position(|a| *a).unwrap_or(0);
+        let last = self.stages.len().saturating_sub(1);
+        for (k, s) in self.stages.iter_mut().enumerate() {
+            if k < lowest && k != last {
+                s.recon = None;
+            }
+        }
+    }
+
+    /// Members alive.
+    pub fn active_members(&self) -> usize {
+        self.alive.iter().filter(|a| **a).count()
+    }
+
+    /// Parameters the ensemble needs: live members and the reconstructors below them down to the
+    /// lowest live member (what is stored once the newest stage's spare networks are freed).
+    pub fn parameter_count(&self) -> usize {
+        let lowest = self.alive.iter().position(|a| *a).unwrap_or(0);
+        let pi0 = if self.alive[0] {
+            self.pi0
+                .actor
+                .weights()
+                .iter()
+                .map(|(w, b)| w.len() + b.len())
+                .sum::<usize>()
+        } else {
+            0
+        };
+        pi0 + self
+            .stages
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let off = if self.alive[k + 1] {
+                    s.offline.as_ref().map_or(0, |p| p.parameter_count())
+                } else {
+                    0
+                };
+                let rec = if k >= lowest {
+                    s.recon.as_ref().map_or(0, |g| g.parameter_count())
+                } else {
+                    0
+                };
+                off + rec
+            })
+            .sum::<usize>()
+    }
+
+    /// The deterministic action of π_n on s_n (Eq. 8).
+    pub fn act(&self, obs: &[f64]) -> Result<Vec<f32>> {
+        self.act_from(self.stages.len(), obs, &self.weights())
+    }
+
+    /// π^recon_{n} = π_{n−1} ∘ g_{n−1}: the reconstruction path of the newest stage alone.
+    pub fn act_recon(&self, obs: &[f64]) -> Result<Vec<f32>> {
+        let n = self.stages.len();
+        let g = self
+            .stages
+            .last()
+            .and_then(|s| s.recon.as_ref())
+            .ok_or_else(|| AlgoError::Invalid("no reconstruction at the newest stage".into()))?;
+        let back = g.reconstruct(obs)?;
+        // The weights of π_{n−1}: drop the newest member and renormalise.
+        let mut w = self.weights();
+        w[n] = 0.0;
+        let t: f64 = w.iter().sum();
+        if t <= 0.0 {
+            return Err(AlgoError::Invalid(
+                "the reconstruction path was pruned".into(),
+            ));
+        }
+        w.iter_mut().for_each(|x| *x /= t);
+        self.act_from(n - 1, &back, &w)
+    }
+
+    /// π^off_n: the newest offline policy alone.
+    pub fn act_offline(&self, obs: &[f64]) -> Result<Vec<f32>> {
+        self.stages
+            .last()
+            .and_then(|s| s.offline.as_ref())
+            .map(|p| p.act(obs))
+            .ok_or_else(|| AlgoError::Invalid("no offline policy at the newest stage".into()))
+    }
+
+    /// Σ_i w_i · member_i(g_i ∘ … ∘ g_{top−1}(s_top)) over members 0..=top.
+    fn act_from(&self, top: usize, obs: &[f64], w: &[f64]) -> Result<Vec<f32>> {
+        let ad = self.sigma.len();
+        let mut out = vec![0f32; ad];
+        let mut s = obs.to_vec();
+        for i in (0..=top).rev() {
+            if w[i] > 0.0 {
+                let a = if i == 0 {
+                    self.pi0.mean(&s)
+                } else {
+                    self.stages[i - 1]
+                        .offline
+                        .as_ref()
+                        .ok_or_else(|| AlgoError::Invalid(format!("member {i} was freed")))?
+                        .act(&s)
+                };
+                out.iter_mut()
+                    .zip(a)
+                    .for_each(|(o, x)| *o += (w[i] as f32) * x);
+            }
+            if i > 0 && w[..i].iter().any(|x| *x > 0.0) {
+                let g = self.stages[i - 1].recon.as_ref().ok_or_else(|| {
+                    AlgoError::Invalid(format!("reconstructor g_{} was freed", i - 1))
+                })?;
+                s = g.reconstruct(&s)?;
+            }
+        }
+        Ok(out)
+    }
+
+    /// Writes `pi0/`, `stage-K/{recon,offline}/` and `ensemble.json` into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        let err = |e: std::io::Error| AlgoError::Checkpoint {
+            path: dir.display().to_string(),
+            message: e.to_string(),
+        };
+        std::fs::create_dir_all(dir).map_err(err)?;
+        self.pi0.save(&dir.join("pi0"))?;
+        let mut stages = Vec::new();
+        for (k, s) in self.stages.iter().enumerate() {
+            let sd = dir.join(format!("stage-{}", k + 1));
+            if let Some(g) = &s.recon {
+                g.save(&sd.join("recon"))?;
+            }
+            if let Some(p) = &s.offline {
+                p.save(&sd.join("offline"))?;
+            }
+            stages.push(serde_json::json!({
+                "kappa": s.kappa, "obs_dim": s.obs_dim,
+                "recon": s.recon.is_some(), "offline": s.offline.is_some(),
+            }));
+        }
+        let meta = serde_json::json!({
+            "format": FORMAT, "stages": stages, "alive": self.alive, "max_action": self.max_action,
+            "obs_dim0": self.pi0.obs_rms.mean.len(), "act_dim": self.sigma.len(),
+        });
+        std::fs::write(
+            dir.join("ensemble.json"),
+            serde_json::to_string_pretty(&meta).expect("json"),
+        )
+        .map_err(err)
+    }
+
+    /// Reads an ensemble written by [`save`](Self::save).
+    pub fn load(dir: &Path) -> Result<LapsePolicy> {
+        let file = dir.join("ensemble.json");
+        let bad = |m: String| AlgoError::Checkpoint {
+            path: file.display().to_string(),
+            message: m,
+        };
+        let text = std::fs::read_to_string(&file).map_err(|e| bad(format!("cannot read: {e}")))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
+        if v["format"] != FORMAT {
+            return Err(bad(format!("format {}, expected {FORMAT}", v["format"])));
+        }
+        let num = |x: &serde_json::Value, what: &str| {
+            x.as_u64()
+                .map(|u| u as usize)
+                .ok_or_else(|| bad(format!("missing {what}")))
+        };
+        let (od0, ad) = (
+            num(&v["obs_dim0"], "obs_dim0")?,
+            num(&v["act_dim"], "act_dim")?,
+        );
+        let pi0 = PpoPolicy::load(&dir.join("pi0"), od0, ad)?;
+        let max_action = v["max_action"]
+            .as_f64()
+            .ok_or_else(|| bad("missing max_action".into()))? as f32;
+        let mut p = LapsePolicy::new(pi0, max_action);
+        let mut prev = od0;
+        for (k, s) in v["stages"]
+            .as_array()
+            .ok_or_else(|| bad("missing stages".into()))?
+            .iter()
+            .enumerate()
+        {
+            let sd = dir.join(format!("stage-{}", k + 1));
+            let od = num(&s["obs_dim"], "obs_dim")?;
+            let kappa = s["kappa"]
+                .as_f64()
+                .filter(|k| (0.0..=1.0).contains(k))
+                .ok_or_else(|| bad(format!("stage {}: κ missing or outside [0, 1]", k + 1)))?;
+            let recon = if s["recon"] == true {
+                Some(Reconstructor::load(&sd.join("recon"), od, prev)?)
+            } else {
+                None
+            };
+            let offline = if s["offline"] == true {
+                Some(Td3BcPolicy::load(&sd.join("offline"), od, ad)?)
+            } else {
+                None
+            };
+            p.stages.push(StagePolicy {
+                recon,
+                offline,
+                kappa,
+                obs_dim: od,
+            });
+            prev = od;
+        }
+        let alive: Vec<bool> =
+            serde_json::from_value(v["alive"].clone()).map_err(|e| bad(e.to_string()))?;
+        if alive.len() != p.stages.len() + 1 {
+            return Err(bad("alive flags do not match the stages".into()));
+        }
+        p.alive = alive;
+        Ok(p)
+    }
+}
+
+const FORMAT: &str = "serl-bench/lapse-ensemble/1";

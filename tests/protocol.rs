@@ -1,0 +1,182 @@
+//! The SERL protocol end to end through the command line, in the quick preset: a Lapse run with
+//! its outputs, determinism for a seed (a second run from the cached π_0 gives the same numbers),
+//! resuming after an interruption between phases, refusal of a mismatched config and of a corrupt
+//! checkpoint, and clear errors for unknown algorithms and config keys.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_serl-bench"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("serl-bench-protocol-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn run(out: &Path, cache: &Path, extra: &[&str]) -> std::process::Output {
+    let mut c = bin();
+    c.args([
+        "--algo", "lapse", "--env", "hopper", "--preset", "quick", "--seeds", "0",
+    ])
+    .arg("--out")
+    .arg(out)
+    .arg("--cache")
+    .arg(cache)
+    .args(extra);
+    c.output().expect("runs")
+}
+
+fn ok(o: &std::process::Output) {
+    assert!(
+        o.status.success(),
+        "stdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn stage_returns(out: &Path) -> Vec<f64> {
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let s = &r["seeds"][0];
+    std::iter::once(s["pi0"]["j0"].as_f64().unwrap())
+        .chain(
+            s["stages"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x["j"].as_f64().unwrap()),
+        )
+        .collect()
+}
+
+#[test]
+fn the_quick_protocol_runs_resumes_and_refuses_mismatches() {
+    let t0 = std::time::Instant::now();
+    let (a, cache) = (scratch("a"), scratch("cache"));
+    let o = run(&a, &cache, &[]);
+    ok(&o);
+    let first = t0.elapsed().as_secs_f64();
+    // Outputs of a finished run.
+    for f in [
+        "config.toml",
+        "results.json",
+        "stages.csv",
+        "returns.png",
+        "kappa.png",
+    ] {
+        assert!(a.join(f).is_file(), "missing {f}");
+    }
+    let j = stage_returns(&a);
+    assert_eq!(j.len(), 6, "J_0 and five stages: {j:?}");
+    assert!(j.iter().all(|x| x.is_finite()));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
+    let st = &r["seeds"][0]["stages"][0];
+    let kappa = st["report"]["kappa"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&kappa));
+    assert_eq!(
+        st["report"]["beta"].as_f64().unwrap(),
+        0.0,
+        "β_1 = 0 (Eq. 7)"
+    );
+    assert!(st["variants"]["recon"].is_number() && st["variants"]["offline"].is_number());
+    let score = r["score_mean"].as_f64().unwrap();
+    let expect = 100.0 * j[1..].iter().sum::<f64>() / 5.0 / j[0];
+    assert!((score - expect).abs() < 1e-9, "{score} vs {expect}");
+
+    // Determinism: a second folder, π_0 from the cache, the same numbers.
+    let b = scratch("b");
+    let o = run(&b, &cache, &[]);
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("from the cache"));
+    assert_eq!(stage_returns(&b), j);
+
+    // Resume: forget everything after stage 2's data collection (as if killed during its
+    // adaptation), then run again: it picks up there and ends with the same numbers.
+    let state_path = b.join("seed-0/state.json");
+    let mut state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&state_path).unwrap()).unwrap();
+    state["data_done"] = serde_json::json!([0, 1]);
+    state["adapted"].as_array_mut().unwrap().truncate(1);
+    state["stages"].as_array_mut().unwrap().truncate(1);
+    state["score"] = serde_json::Value::Null;
+    std::fs::write(&state_path, state.to_string()).unwrap();
+    std::fs::remove_file(b.join("results.json")).unwrap();
+    let o = run(&b, &cache, &[]);
+    ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("resuming"), "{err}");
+    assert!(!err.contains("stage 1 J"), "stage 1 was redone: {err}");
+    assert_eq!(stage_returns(&b), j);
+
+    // Another config in the same folder is refused.
+    let o = run(&b, &cache, &["--set", "lapse.recon.iterations=301"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("another config"));
+
+    // A corrupt checkpoint is refused with a message naming it.
+    let mut state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&state_path).unwrap()).unwrap();
+    state["stages"].as_array_mut().unwrap().truncate(1);
+    std::fs::write(&state_path, state.to_string()).unwrap();
+    std::fs::write(b.join("seed-0/policy-stage-2/ensemble.json"), "{not json").unwrap();
+    let o = run(&b, &cache, &[]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("ensemble.json") && err.contains("corrupt"),
+        "{err}"
+    );
+    println!(
+        "first quick run {first:.1} s, whole test {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+    for d in [a, b, cache] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn unknown_names_and_keys_get_suggestions() {
+    let cache = scratch("cache-bad");
+    let out = scratch("bad");
+    for (args, needle) in [
+        (vec!["--algo", "lapes"], "did you mean `lapse`"),
+        (
+            vec!["--algo", "lapse", "--set", "lapse.recon.iteratons=5"],
+            "did you mean `lapse.recon.iterations`",
+        ),
+        (
+            vec!["--algo", "lapse", "--preset", "fast"],
+            "no preset `fast`",
+        ),
+        (vec!["--algo", "lapse", "--env", "hoper"], "Hopper-v5"),
+        (vec!["--algo", "lapse", "--fixed-kappa", "2"], "fixed_kappa"),
+        (
+            vec!["--algo", "lapse", "--no-recon", "--no-offline"],
+            "no policy",
+        ),
+        (vec!["--algo", "offline", "--no-recon"], "ablation of lapse"),
+        (vec!["--algo", "lapse", "--stages", "9"], "has 5 evolutions"),
+    ] {
+        let o = bin()
+            .args(&args)
+            .arg("--out")
+            .arg(&out)
+            .arg("--cache")
+            .arg(&cache)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    let o = bin().args(["list", "algos"]).output().unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("lapse") && s.contains("offline"), "{s}");
+    let _ = std::fs::remove_dir_all(out);
+}

@@ -1,0 +1,55 @@
+//! The [`Agent`] trait: what every SERL method does under the protocol (paper Alg. 3).
+use crate::error::Result;
+use serl_evolutions::Dataset;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Named scalars a method reports per phase (`kappa`, `recon/final_loss`, …).
+pub type Report = BTreeMap<String, f64>;
+
+/// What the runner tells an agent at an adaptation.
+#[derive(Clone, Debug)]
+pub struct StageInfo {
+    /// Index n of the evolution: adapting from S_n to S_{n+1}.
+    pub n: usize,
+    /// J_0(π_0), the return of π_0 in M_0.
+    pub j0: f64,
+    /// J_n(π_n), the return of the current policy in M_n (the previous stage's evaluation).
+    pub j_n: f64,
+    /// Seed for this adaptation's training.
+    pub seed: u64,
+}
+
+/// Progress of the phase in progress: (phase name, fraction done).
+pub type Progress<'a> = &'a mut dyn FnMut(&str, f64);
+
+/// A SERL method. Online interaction is allowed only in [`pretrain`](Agent::pretrain) (in M_0);
+/// [`adapt`](Agent::adapt) sees nothing but D_n. Object safe: the zoo stores `Box<dyn Agent>`.
+/// Vector observations (the MuJoCo tasks); pixel methods arrive with the pixel games.
+pub trait Agent {
+    /// A JSON description of everything π_0 depends on besides env and seed; runs with equal keys
+    /// share a cached π_0.
+    fn pretrain_key(&self) -> String;
+    /// Trains π_0 online in M_0 (`env_id`); reports e.g. its training return.
+    fn pretrain(&mut self, env_id: &str, seed: u64, progress: Progress) -> Result<Report>;
+    /// Saves / loads π_0 alone (the cached part).
+    fn save_pretrained(&self, dir: &Path) -> Result<()>;
+    fn load_pretrained(&mut self, dir: &Path, env_id: &str) -> Result<()>;
+    /// The deterministic action of the current policy π_n on s_n.
+    fn act(&self, obs: &[f64]) -> Result<Vec<f32>>;
+    /// Adapts to S_{n+1} from D_n alone and reports the stage's scalars.
+    fn adapt(&mut self, data: &Dataset, info: &StageInfo, progress: Progress) -> Result<Report>;
+    /// Component policies the runner also evaluates after an adaptation (Figure 4: `recon`,
+    /// `offline`); none by default.
+    fn variants(&self) -> Vec<&'static str> {
+        Vec::new()
+    }
+    /// The action of a component policy named by [`variants`](Agent::variants).
+    fn act_variant(&self, variant: &str, obs: &[f64]) -> Result<Vec<f32>> {
+        let _ = obs;
+        Err(crate::ZooError::Config(format!("no variant `{variant}`")))
+    }
+    /// Saves / loads the whole current policy (π_n) after a stage.
+    fn save(&self, dir: &Path) -> Result<()>;
+    fn load(&mut self, dir: &Path) -> Result<()>;
+}

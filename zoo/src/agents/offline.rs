@@ -1,0 +1,109 @@
+//! The Offline baseline (paper B.3): π_0 as Lapse's; at every stage, TD3+BC (α = 2.5, no
+//! smoothing) trained on D_n's transitions in S_{n+1} alone becomes π_{n+1}.
+use super::lapse::max_action;
+use super::pretrain::PretrainConfig;
+use crate::agent::{Agent, Progress, Report, StageInfo};
+use crate::config::section;
+use crate::error::{Result, ZooError};
+use serl_algos::backbones::ppo::PpoPolicy;
+use serl_algos::backbones::td3_bc::{self, Td3BcConfig, Td3BcPolicy};
+use serl_algos::lapse::offline::transitions;
+use serl_evolutions::Dataset;
+use std::path::Path;
+use toml::Table;
+
+pub struct OfflineAgent {
+    pretrain: PretrainConfig,
+    td3: Td3BcConfig,
+    pi0: Option<PpoPolicy>,
+    current: Option<Td3BcPolicy>,
+    max_action: f32,
+}
+
+pub fn make(config: &Table, env_id: &str) -> Result<Box<dyn Agent>> {
+    Ok(Box::new(OfflineAgent {
+        pretrain: section(config, "pretrain")?,
+        td3: section(config, "offline")?,
+        pi0: None,
+        current: None,
+        max_action: max_action(env_id)?,
+    }))
+}
+
+impl Agent for OfflineAgent {
+    fn pretrain_key(&self) -> String {
+        serde_json::to_string(&self.pretrain).expect("json")
+    }
+    fn pretrain(&mut self, env_id: &str, seed: u64, progress: Progress) -> Result<Report> {
+        let (pi0, rep) = self.pretrain.run(env_id, seed, progress)?;
+        self.pi0 = Some(pi0);
+        Ok(rep)
+    }
+    fn save_pretrained(&self, dir: &Path) -> Result<()> {
+        let p = self
+            .pi0
+            .as_ref()
+            .ok_or_else(|| ZooError::Config("offline: no π_0".into()))?;
+        Ok(p.save(dir)?)
+    }
+    fn load_pretrained(&mut self, dir: &Path, env_id: &str) -> Result<()> {
+        let env = serl_envs::make(env_id)?;
+        self.pi0 = Some(PpoPolicy::load(
+            dir,
+            env.observation_space().flat_dim(),
+            env.action_space().flat_dim(),
+        )?);
+        Ok(())
+    }
+    fn act(&self, obs: &[f64]) -> Result<Vec<f32>> {
+        match (&self.current, &self.pi0) {
+            (Some(p), _) => Ok(p.act(obs)),
+            (None, Some(p)) => Ok(p.mean(obs)),
+            _ => Err(ZooError::Config("offline: no policy yet".into())),
+        }
+    }
+    fn adapt(&mut self, data: &Dataset, info: &StageInfo, progress: Progress) -> Result<Report> {
+        let cfg = Td3BcConfig {
+            seed: info.seed,
+            ..self.td3.clone()
+        };
+        let total = cfg.iterations.max(1) as f64;
+        let every = (cfg.iterations / 20).max(1);
+        let (p, log) = td3_bc::train(
+            &transitions(data, true)?,
+            self.max_action,
+            &cfg,
+            every,
+            &mut |r| progress("offline", r.iteration as f64 / total),
+        )?;
+        self.current = Some(p);
+        let mut rep = Report::new();
+        if let Some(l) = log.last() {
+            rep.insert("offline/critic_loss".into(), l.critic_loss as f64);
+            rep.insert("offline/bc_loss".into(), l.bc_loss as f64);
+        }
+        Ok(rep)
+    }
+    fn save(&self, dir: &Path) -> Result<()> {
+        match &self.current {
+            Some(p) => Ok(p.save(&dir.join("offline"))?),
+            None => self.save_pretrained(&dir.join("pi0")),
+        }
+    }
+    fn load(&mut self, dir: &Path) -> Result<()> {
+        let meta = std::fs::read_to_string(dir.join("offline").join("policy.json"))
+            .map_err(crate::error::io(format!("reading {}", dir.display())))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&meta).map_err(|e| ZooError::RunFolder {
+                path: dir.display().to_string(),
+                message: format!("corrupt policy.json: {e}"),
+            })?;
+        let dims = v["actor"]["sizes"].as_array().cloned().unwrap_or_default();
+        let (od, ad) = (
+            dims.first().and_then(|x| x.as_u64()).unwrap_or(0) as usize,
+            dims.last().and_then(|x| x.as_u64()).unwrap_or(0) as usize,
+        );
+        self.current = Some(Td3BcPolicy::load(&dir.join("offline"), od, ad)?);
+        Ok(())
+    }
+}
