@@ -44,6 +44,10 @@ pub struct EvalArgs {
     pub episodes: usize,
     #[arg(long, default_value_t = 1000)]
     pub seed: u64,
+    /// Radius of the worst-case observation attack of the robustness measurement (normalised
+    /// observations; default: the task's Wocar-PPO ε). 0 skips it.
+    #[arg(long)]
+    pub attack_eps: Option<f32>,
 }
 
 const COLUMNS: &[&str] = &[
@@ -183,9 +187,26 @@ pub fn eval(a: &EvalArgs) -> Result<()> {
     )?;
     let returns = ppo::evaluate(&policy, env.as_mut(), a.episodes, a.seed)?;
     let (m, s) = mean_std(&returns);
+    let eps = a
+        .attack_eps
+        .unwrap_or_else(|| WocarConfig::for_env(env.id()).eps);
+    if !(eps.is_finite() && eps >= 0.0) {
+        bail!("--attack-eps must be finite and ≥ 0, got {eps}");
+    }
+    let rob = if eps > 0.0 {
+        Some(wocar_ppo::robustness(
+            &policy,
+            env.as_mut(),
+            a.episodes,
+            eps,
+            a.seed + 1000,
+        )?)
+    } else {
+        None
+    };
     println!(
         "{}",
-        serde_json::json!({"env": env.id(), "episodes": a.episodes, "mean_return": m, "std_return": s, "returns": returns})
+        serde_json::json!({"env": env.id(), "episodes": a.episodes, "mean_return": m, "std_return": s, "returns": returns, "robustness": rob})
     );
     Ok(())
 }
