@@ -140,6 +140,25 @@ fn the_quick_protocol_runs_resumes_and_refuses_mismatches() {
 }
 
 #[test]
+fn a_small_kappa_prunes_pi0_and_every_component_still_acts() {
+    // κ = 0.1 < the 0.2 pruning threshold: π_0 leaves the ensemble at stage 1, yet π^recon_1 =
+    // π_0 ∘ g_0 must still be evaluable, and the stage-2 ensemble must act after a reload.
+    let (out, cache) = (scratch("kappa"), scratch("cache-kappa"));
+    let o = run(&out, &cache, &["--fixed-kappa", "0.1", "--stages", "2"]);
+    ok(&o);
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    for st in r["seeds"][0]["stages"].as_array().unwrap() {
+        assert_eq!(st["report"]["kappa"].as_f64(), Some(0.1));
+        assert_eq!(st["report"]["ensemble/members"].as_f64(), Some(1.0), "{st}");
+        assert!(st["variants"]["recon"].is_number(), "{st}");
+        assert!(st["variants"]["offline"].is_number(), "{st}");
+    }
+    let _ = std::fs::remove_dir_all(out);
+    let _ = std::fs::remove_dir_all(cache);
+}
+
+#[test]
 fn unknown_names_and_keys_get_suggestions() {
     let cache = scratch("cache-bad");
     let out = scratch("bad");
@@ -161,6 +180,14 @@ fn unknown_names_and_keys_get_suggestions() {
         ),
         (vec!["--algo", "offline", "--no-recon"], "ablation of lapse"),
         (vec!["--algo", "lapse", "--stages", "9"], "has 5 evolutions"),
+        (
+            vec!["--algo", "lapse", "--set", "protocol.trajectories=500"],
+            "between 1 and 100",
+        ),
+        (
+            vec!["--algo", "lapse", "--set", "lapse.offline.policy_freq=0"],
+            "policy_freq",
+        ),
     ] {
         let o = bin()
             .args(&args)

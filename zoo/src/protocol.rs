@@ -88,6 +88,9 @@ pub struct StageResult {
     pub report: Report,
     /// Mean return of D_{n−1} (π_{n−1} acting in M_{n−1} with the overlap on).
     pub data_return: f64,
+    /// Time π_n takes per 1,000 actions during its evaluation, in ms (Table 4).
+    #[serde(default)]
+    pub act_ms_per_1000: f64,
     pub wall_s: f64,
 }
 
@@ -160,6 +163,17 @@ fn evaluate(
     seed: u64,
     act: &dyn Fn(&[f64]) -> Result<Vec<f32>>,
 ) -> Result<Vec<f64>> {
+    Ok(evaluate_timed(env, episodes, seed, act)?.0)
+}
+
+/// [`evaluate`] and the mean time per 1,000 calls of `act`, in ms.
+fn evaluate_timed(
+    env: &mut StagedEnv,
+    episodes: usize,
+    seed: u64,
+    act: &dyn Fn(&[f64]) -> Result<Vec<f32>>,
+) -> Result<(Vec<f64>, f64)> {
+    let (mut acting, mut calls) = (std::time::Duration::ZERO, 0u64);
     let mut out = Vec::with_capacity(episodes);
     for ep in 0..episodes {
         let (mut obs, _) = env.reset(Some(seed + ep as u64))?;
@@ -168,7 +182,11 @@ fn evaluate(
             let v = obs.as_vector().ok_or_else(|| {
                 ZooError::Config("the vector protocol got image observations".into())
             })?;
-            let s = env.step(&Action::Continuous(act(v)?))?;
+            let t = std::time::Instant::now();
+            let a = act(v)?;
+            acting += t.elapsed();
+            calls += 1;
+            let s = env.step(&Action::Continuous(a))?;
             total += s.reward;
             if s.done() {
                 break;
@@ -177,22 +195,36 @@ fn evaluate(
         }
         out.push(total);
     }
-    Ok(out)
+    Ok((out, acting.as_secs_f64() * 1e6 / calls.max(1) as f64))
 }
 
 /// Runs (or resumes) the protocol for every seed of `spec`; `ui` sees progress.
 pub fn run(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<RunResults> {
     let proto: ProtocolConfig = section(&spec.config, "protocol")?;
-    if proto.trajectories == 0 || proto.eval_episodes == 0 {
+    // Reset seeds are spaced 100 apart per stage (data and evaluation never share one).
+    if !(1..=100).contains(&proto.trajectories) || !(1..=100).contains(&proto.eval_episodes) {
         return Err(ZooError::Config(
-            "[protocol] trajectories and eval_episodes must be ≥ 1".into(),
+            "[protocol] trajectories and eval_episodes must be between 1 and 100".into(),
         ));
+    }
+    if spec.seeds.iter().any(|&s| s >= 1_000_000) {
+        return Err(ZooError::Config("seeds must be below 1,000,000".into()));
     }
     if spec.seeds.is_empty() {
         return Err(ZooError::Config("no seeds to run".into()));
     }
     // Validate the agent's config before touching the folder.
     zoo.make(&spec.algo, &spec.config, &spec.env)?;
+    let probe = serl_envs::make(&spec.env)?;
+    let schedule = Schedule::named(&proto.schedule, probe.as_ref())?;
+    let n_total = schedule.build(probe.as_ref(), 0)?.len();
+    let n_stages = proto.stages.unwrap_or(n_total);
+    if n_stages == 0 || n_stages > n_total {
+        return Err(ZooError::Config(format!(
+            "[protocol] stages = {n_stages}: the schedule `{}` has {n_total} evolutions",
+            proto.schedule
+        )));
+    }
     std::fs::create_dir_all(&spec.out).map_err(io(format!("creating {}", spec.out.display())))?;
     let cfg_path = spec.out.join("config.toml");
     let text = config_text(spec);
@@ -210,16 +242,6 @@ pub fn run(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<RunRe
             spec.out.display()
         ))),
         Err(_) => write_atomic(&cfg_path, &text)?,
-    }
-    let probe = serl_envs::make(&spec.env)?;
-    let schedule = Schedule::named(&proto.schedule, probe.as_ref())?;
-    let n_total = schedule.build(probe.as_ref(), 0)?.len();
-    let n_stages = proto.stages.unwrap_or(n_total);
-    if n_stages == 0 || n_stages > n_total {
-        return Err(ZooError::Config(format!(
-            "[protocol] stages = {n_stages}: the schedule `{}` has {n_total} evolutions",
-            proto.schedule
-        )));
     }
     let mut seeds = Vec::new();
     for &seed in &spec.seeds {
@@ -246,12 +268,12 @@ pub fn run(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<RunRe
         String::from("seed,stage,J,ratio,kappa,recon_return,offline_return,data_return,wall_s\n");
     for s in &results.seeds {
         if let Some(p) = &s.pi0 {
-            csv += &format!("{},0,{},1,,,,,{}\n", s.seed, p.j0, p.wall_s);
+            csv += &format!("{},0,{},1,,,,,,{}\n", s.seed, p.j0, p.wall_s);
         }
         for st in &s.stages {
             let opt = |v: Option<&f64>| v.map(|x| x.to_string()).unwrap_or_default();
             csv += &format!(
-                "{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{}\n",
                 s.seed,
                 st.stage,
                 st.j,
@@ -260,6 +282,7 @@ pub fn run(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<RunRe
                 opt(st.variants.get("recon")),
                 opt(st.variants.get("offline")),
                 st.data_return,
+                st.act_ms_per_1000,
                 st.wall_s
             );
         }
@@ -320,13 +343,21 @@ fn run_seed(
             let rep = agent.pretrain(&spec.env, seed, &mut |_, f| {
                 ui(Event::Progress { fraction: f })
             })?;
-            let tmp = spec.cache.join(format!("{key}.partial"));
+            // Written under a name of this process, then renamed into place unless another run
+            // filled the entry meanwhile (runs of several methods may pretrain in parallel).
+            let tmp = spec
+                .cache
+                .join(format!("{key}.partial-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&tmp);
             agent.save_pretrained(&tmp)?;
             std::fs::write(tmp.join("done"), agent.pretrain_key())
                 .map_err(io("writing the π_0 cache"))?;
-            let _ = std::fs::remove_dir_all(&cache_dir);
-            std::fs::rename(&tmp, &cache_dir).map_err(io("filling the π_0 cache"))?;
+            if cache_dir.join("done").is_file() {
+                let _ = std::fs::remove_dir_all(&tmp);
+            } else {
+                let _ = std::fs::remove_dir_all(&cache_dir);
+                std::fs::rename(&tmp, &cache_dir).map_err(io("filling the π_0 cache"))?;
+            }
             (rep, false)
         };
         agent.save_pretrained(&pi0_dir)?;
@@ -439,23 +470,36 @@ fn run_seed(
         });
         let mut env = staged(spec, schedule, n + 1, seed)?;
         let eval_seed = 1_000_000 + seed * 1000 + (n as u64 + 1) * 100;
-        let returns = evaluate(&mut env, proto.eval_episodes, eval_seed, &|o| agent.act(o))?;
+        let (returns, act_ms_per_1000) =
+            evaluate_timed(&mut env, proto.eval_episodes, eval_seed, &|o| agent.act(o))?;
         let (j, j_std) = mean_std(&returns);
         let mut variants = std::collections::BTreeMap::new();
         for v in agent.variants() {
+            // A component that cannot act is left out of the results, not fatal.
             let r = evaluate(&mut env, proto.eval_episodes, eval_seed, &|o| {
                 agent.act_variant(v, o)
-            })?;
-            variants.insert(v.to_string(), mean_std(&r).0);
+            });
+            match r {
+                Ok(r) => {
+                    variants.insert(v.to_string(), mean_std(&r).0);
+                }
+                Err(e) => {
+                    ui(Event::Message(format!(
+                        "seed {seed}: π^{v} not evaluated: {e}"
+                    )));
+                }
+            }
         }
         let result = StageResult {
             stage: n + 1,
             j,
             j_std,
-            ratio: if j0 != 0.0 { j / j0 } else { f64::NAN },
+            // J_0 = 0 leaves the ratio undefined; 0 keeps the files readable.
+            ratio: if j0 != 0.0 { j / j0 } else { 0.0 },
             variants,
             report: state.adapted[n].clone(),
             data_return: data.mean_return(),
+            act_ms_per_1000,
             wall_s: t0.elapsed().as_secs_f64(),
         };
         ui(Event::Message(format!(

@@ -261,6 +261,19 @@ pub fn train(
             "the dataset holds NaN or infinite values".into(),
         ));
     }
+    if cfg.batch_size == 0 || cfg.policy_freq == 0 || cfg.iterations == 0 {
+        return Err(AlgoError::Invalid(
+            "TD3+BC: batch_size, policy_freq and iterations must be ≥ 1".into(),
+        ));
+    }
+    if !(cfg.smoothing_weight.is_finite()
+        && cfg.smoothing_weight >= 0.0
+        && cfg.smoothing_eps.is_finite())
+    {
+        return Err(AlgoError::Invalid(
+            "TD3+BC: smoothing_weight must be finite and ≥ 0, smoothing_eps finite".into(),
+        ));
+    }
     // State normalisation with the dataset's statistics.
     let mut mean = vec![0f32; od];
     let mut std = vec![0f32; od];

@@ -13,7 +13,12 @@
 //!    standardised per minibatch, κ_wst ramped linearly from 0 over training.
 //! 3. **Regulariser** κ_reg · E_s max_{ŝ ∈ B_ε(s)} Σ_j ((μ_j(ŝ) − μ_j(s)) / σ_j)², the max estimated by
 //!    10 sign-gradient (SGLD-style, without the Langevin noise) steps of size ε/10 from a random start
-//!    in the ball; μ(s) and σ are detached (only μ(ŝ) is pulled towards μ(s)).
+//!    in the ball; μ(s) and σ are detached (only μ(ŝ) is pulled towards μ(s)). ŝ is searched once per
+//!    rollout against the rollout's actor (the public code: per minibatch against the current one).
+//!
+//! Not implemented: the per-state importance weight of the Wocar paper's Eq. 36 and Walker's
+//! exponential κ_wst schedule (linear for every task here). Q̲ learns from PPO's normalised, clipped
+//! rewards.
 //!
 //! ε ramps linearly from 0 to its task value over the first 75 % of the iterations. States live in
 //! PPO's normalised observation space (the ball is taken there, as in the public code).
@@ -415,7 +420,7 @@ impl WocarState {
     }
 
     /// The regulariser's adversarial states ŝ for every rollout state (module docs, point 3),
-    /// found once per epoch against the actor at the start of the epoch (`actor` without
+    /// found once per rollout against the rollout's actor (`actor` without
     /// autodiff, `log_std` its log-std values) in one batched pass; returns ŝ as rows.
     pub fn adversarial_states(
         &mut self,

@@ -19,6 +19,9 @@ pub struct StagePolicy {
     pub kappa: f64,
     /// Size of S_{n+1}.
     pub obs_dim: usize,
+    /// The normalised member weights of π_n when this stage was added: π^recon_{n+1} = π_n ∘ g_n
+    /// acts with them (set by [`LapsePolicy::push`]).
+    pub recon_weights: Option<Vec<f64>>,
 }
 
 /// π_n: π_0 and the stages added since, with the members still alive after pruning.
@@ -56,13 +59,17 @@ impl LapsePolicy {
             .last()
             .map_or(self.pi0.obs_rms.mean.len(), |s| s.obs_dim)
     }
-    pub fn push(&mut self, stage: StagePolicy) {
+    pub fn push(&mut self, mut stage: StagePolicy) {
+        if stage.recon_weights.is_none() {
+            stage.recon_weights = Some(self.weights());
+        }
         self.alive.push(stage.offline.is_some());
         self.stages.push(stage);
     }
 
-    /// Unnormalised weights of the members (Eq. 8 unrolled), zero for pruned members.
-    pub fn raw_weights(&self) -> Vec<f64> {
+    /// The occupancy weights c_i of appendix D.3 (Eq. 43): π_0's Π_{j≥1} κ_j and π^off_i's
+    /// (1 − κ_i) Π_{j>i} κ_j, whatever was pruned before.
+    pub fn occupancy(&self) -> Vec<f64> {
         let n = self.stages.len();
         let mut w = vec![0.0; n + 1];
         let mut tail = 1.0; // Π_{j>i} κ_j
@@ -76,7 +83,13 @@ impl LapsePolicy {
                 tail *= self.stages[i - 1].kappa;
             }
         }
-        w.iter()
+        w
+    }
+
+    /// The occupancy weights of the live members (zero for pruned ones).
+    pub fn raw_weights(&self) -> Vec<f64> {
+        self.occupancy()
+            .iter()
             .zip(&self.alive)
             .map(|(w, a)| if *a { *w } else { 0.0 })
             .collect()
@@ -93,34 +106,39 @@ impl LapsePolicy {
         }
     }
 
-    /// Alg. 4: drop members whose normalised weight is below `threshold` (keeping at least the
-    /// heaviest), and free the networks no live member needs.
+    /// Alg. 4: drop members whose occupancy weight c_i is below `threshold` (keeping at least the
+    /// heaviest live one); the live members' weights are renormalised when acting. Frees the
+    /// networks nobody needs: neither a live member nor the newest stage's π^recon and π^off,
+    /// which stay evaluable until the next stage (Figure 4).
     pub fn prune(&mut self, threshold: f64) {
-        let w = self.weights();
-        let best = w
-            .iter()
-            .enumerate()
-            .max_by(|a, b| a.1.total_cmp(b.1))
-            .map_or(0, |(i, _)| i);
-        for (i, wi) in w.iter().enumerate() {
-            if self.alive[i] && (*wi < threshold || *wi == 0.0) && i != best {
+        let c = self.occupancy();
+        let best = (0..c.len())
+            .filter(|&i| self.alive[i])
+            .max_by(|&a, &b| c[a].total_cmp(&c[b]));
+        for (i, ci) in c.iter().enumerate() {
+            if self.alive[i] && (*ci < threshold || *ci <= 0.0) && Some(i) != best {
                 self.alive[i] = false;
             }
         }
-        // The newest stage's networks stay in memory (not in the ensemble) until the next stage,
-        // so that π^recon and π^off of this stage can still be evaluated (Figure 4).
         let newest = self.alive.len() - 1;
-        for i in 1..newest {
-            if !self.alive[i] {
+        let recon_w = self
+            .stages
+            .last()
+            .and_then(|s| s.recon_weights.clone())
+            .unwrap_or_default();
+        let needed: Vec<bool> = (0..=newest)
+            .map(|i| self.alive[i] || i == newest || recon_w.get(i).is_some_and(|w| *w > 0.0))
+            .collect();
+        for i in 1..=newest {
+            if !needed[i] {
                 self.stages[i - 1].offline = None;
             }
         }
-        // Reconstructor g_k (stored at stages[k]) maps S_{k+1} → S_k: needed iff a live member
+        // Reconstructor g_k (stored at stages[k]) maps S_{k+1} → S_k: needed iff a needed member
         // sits at index ≤ k.
-        let lowest = self.alive.iter().position(|a| *a).unwrap_or(0);
-        let last = self.stages.len().saturating_sub(1);
+        let lowest = needed.iter().position(|a| *a).unwrap_or(0);
         for (k, s) in self.stages.iter_mut().enumerate() {
-            if k < lowest && k != last {
+            if k < lowest {
                 s.recon = None;
             }
         }
@@ -179,16 +197,17 @@ impl LapsePolicy {
             .and_then(|s| s.recon.as_ref())
             .ok_or_else(|| AlgoError::Invalid("no reconstruction at the newest stage".into()))?;
         let back = g.reconstruct(obs)?;
-        // The weights of π_{n−1}: drop the newest member and renormalise.
-        let mut w = self.weights();
-        w[n] = 0.0;
-        let t: f64 = w.iter().sum();
-        if t <= 0.0 {
-            return Err(AlgoError::Invalid(
-                "the reconstruction path was pruned".into(),
-            ));
-        }
-        w.iter_mut().for_each(|x| *x /= t);
+        // π_{n−1} with the weights it had when stage n was added.
+        let w = match &self.stages[n - 1].recon_weights {
+            Some(w) => w.clone(),
+            None => {
+                let mut w = self.weights();
+                w[n] = 0.0;
+                let t: f64 = w.iter().sum();
+                w.iter_mut().for_each(|x| *x /= t.max(f64::MIN_POSITIVE));
+                w
+            }
+        };
         self.act_from(n - 1, &back, &w)
     }
 
@@ -249,7 +268,7 @@ impl LapsePolicy {
                 p.save(&sd.join("offline"))?;
             }
             stages.push(serde_json::json!({
-                "kappa": s.kappa, "obs_dim": s.obs_dim,
+                "kappa": s.kappa, "obs_dim": s.obs_dim, "recon_weights": s.recon_weights,
                 "recon": s.recon.is_some(), "offline": s.offline.is_some(),
             }));
         }
@@ -314,11 +333,20 @@ impl LapsePolicy {
             } else {
                 None
             };
+            let recon_weights: Option<Vec<f64>> =
+                serde_json::from_value(s["recon_weights"].clone()).unwrap_or(None);
+            if recon_weights.as_ref().is_some_and(|w| w.len() != k + 1) {
+                return Err(bad(format!(
+                    "stage {}: recon_weights of the wrong length",
+                    k + 1
+                )));
+            }
             p.stages.push(StagePolicy {
                 recon,
                 offline,
                 kappa,
                 obs_dim: od,
+                recon_weights,
             });
             prev = od;
         }
@@ -326,6 +354,20 @@ impl LapsePolicy {
             serde_json::from_value(v["alive"].clone()).map_err(|e| bad(e.to_string()))?;
         if alive.len() != p.stages.len() + 1 {
             return Err(bad("alive flags do not match the stages".into()));
+        }
+        // Every live member's networks must be there.
+        let lowest = alive.iter().position(|a| *a).unwrap_or(0);
+        for (i, a) in alive.iter().enumerate().skip(1) {
+            if *a && p.stages[i - 1].offline.is_none() {
+                return Err(bad(format!(
+                    "member {i} is live but stage-{i}/offline is missing"
+                )));
+            }
+        }
+        for k in lowest..p.stages.len() {
+            if p.stages[k].recon.is_none() && alive[..=k].iter().any(|a| *a) {
+                return Err(bad(format!("stage-{}/recon is needed but missing", k + 1)));
+            }
         }
         p.alive = alive;
         Ok(p)

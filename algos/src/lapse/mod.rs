@@ -20,8 +20,11 @@ use std::collections::BTreeMap;
 #[serde(default, deny_unknown_fields)]
 pub struct LapseConfig {
     pub recon: ReconConfig,
+    /// TD3+BC for π^off; keys not given keep Lapse's values ([`offline::lapse_td3_bc`]), not plain
+    /// TD3+BC's. `alpha` is replaced by β_{n+1} at every stage.
+    #[serde(deserialize_with = "offline::lapse_td3_bc_over")]
     pub offline: Td3BcConfig,
-    /// β_max and τ of Eq. 7.
+    /// β_max and τ of β_{n+1} = β_max(1 − exp(−τ n)) (§3.2, with Eq. 6–7).
     pub beta_max: f32,
     pub tau_adapt: f32,
     pub divergence: Divergence,
@@ -65,6 +68,17 @@ impl LapseConfig {
                 "lapse: fixed_kappa must be in [0, 1], got {k}"
             )));
         }
+        let o = &self.offline;
+        if o.batch_size == 0 || o.policy_freq == 0 || o.iterations == 0 {
+            return Err(AlgoError::Invalid(
+                "lapse: offline batch_size, policy_freq and iterations must be ≥ 1".into(),
+            ));
+        }
+        if self.recon.iterations == 0 || self.recon.batch_size == 0 {
+            return Err(AlgoError::Invalid(
+                "lapse: recon iterations and batch_size must be ≥ 1".into(),
+            ));
+        }
         if !(0.0..1.0).contains(&self.prune_threshold) {
             return Err(AlgoError::Invalid(format!(
                 "lapse: prune_threshold must be in [0, 1), got {}",
@@ -94,7 +108,19 @@ pub fn adapt(
     let old = offline::rows(&data.obs)?;
     let new = offline::rows(&data.obs_next_stage)?;
     let rows = data.len();
-    let (od, nd) = (old.len() / rows.max(1), new.len() / rows.max(1));
+    if rows < 2
+        || old.len() % rows != 0
+        || new.len() % rows != 0
+        || old.is_empty()
+        || new.is_empty()
+    {
+        return Err(AlgoError::Invalid(format!(
+            "D_{n}: {rows} rows with {} old and {} new values — need ≥ 2 rows and whole, non-empty observations",
+            old.len(),
+            new.len()
+        )));
+    }
+    let (od, nd) = (old.len() / rows, new.len() / rows);
     if od != policy.obs_dim() {
         return Err(AlgoError::Invalid(format!(
             "D_{n} was collected on {od} observations, the policy acts on {}",
@@ -177,6 +203,7 @@ pub fn adapt(
         offline: off,
         kappa,
         obs_dim: nd,
+        recon_weights: None,
     });
     policy.prune(cfg.prune_threshold);
     report.insert("ensemble/members".into(), policy.active_members() as f64);

@@ -8,7 +8,7 @@ use crate::backbones::td3_bc::{Td3BcConfig, Transitions};
 use crate::error::{AlgoError, Result};
 use serl_evolutions::dataset::{Column, Dataset};
 
-/// β_{n+1} = β_max (1 − exp(−τ n)), paper Eq. 7.
+/// β_{n+1} = β_max (1 − exp(−τ n)) (paper §3.2, the schedule of Eq. 6–7).
 pub fn beta(n: usize, beta_max: f32, tau: f32) -> f32 {
     beta_max * (1.0 - (-tau * n as f32).exp())
 }
@@ -20,6 +20,22 @@ pub fn lapse_td3_bc() -> Td3BcConfig {
         smoothing_eps: 0.001,
         ..Td3BcConfig::default()
     }
+}
+
+/// Deserialises a partial `[lapse.offline]` table over [`lapse_td3_bc`] (so that a missing key
+/// keeps Lapse's value, e.g. the smoothing weight 0.1), unknown keys still refused.
+pub fn lapse_td3_bc_over<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Td3BcConfig, D::Error> {
+    use serde::Deserialize;
+    let given = serde_json::Value::deserialize(d)?;
+    let mut base = serde_json::to_value(lapse_td3_bc()).expect("json");
+    if let (Some(b), Some(g)) = (base.as_object_mut(), given.as_object()) {
+        for (k, v) in g {
+            b.insert(k.clone(), v.clone());
+        }
+    } else {
+        return Err(serde::de::Error::custom("[lapse.offline] must be a table"));
+    }
+    serde_json::from_value(base).map_err(serde::de::Error::custom)
 }
 
 fn f32s(c: &Column, what: &str) -> Result<Vec<f32>> {
