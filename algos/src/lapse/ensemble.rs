@@ -129,9 +129,9 @@ impl LapsePolicy {
         let needed: Vec<bool> = (0..=newest)
             .map(|i| self.alive[i] || i == newest || recon_w.get(i).is_some_and(|w| *w > 0.0))
             .collect();
-        for i in 1..=newest {
-            if !needed[i] {
-                self.stages[i - 1].offline = None;
+        for (stage, need) in self.stages.iter_mut().zip(&needed[1..]) {
+            if !need {
+                stage.offline = None;
             }
         }
         // Reconstructor g_k (stored at stages[k]) maps S_{k+1} → S_k: needed iff a needed member
