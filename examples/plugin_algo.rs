@@ -169,9 +169,10 @@ impl Agent for LinearRecon {
         &mut self,
         env: &str,
         seed: u64,
+        log_dir: &Path,
         progress: Progress,
     ) -> serl_bench::zoo::Result<Report> {
-        let (p, r) = self.pretrain.run(env, seed, progress)?;
+        let (p, r) = self.pretrain.run(env, seed, log_dir, progress)?;
         self.pi0 = Some(p);
         Ok(r)
     }

@@ -50,38 +50,6 @@ pub struct EvalArgs {
     pub attack_eps: Option<f32>,
 }
 
-const COLUMNS: &[&str] = &[
-    "global_step",
-    "charts/episodic_return",
-    "charts/episodic_length",
-    "charts/learning_rate",
-    "charts/SPS",
-    "losses/value_loss",
-    "losses/policy_loss",
-    "losses/entropy",
-    "losses/approx_kl",
-    "losses/clipfrac",
-    "losses/worst_q_loss",
-    "losses/robust_reg",
-    "charts/eps",
-    "charts/kappa_wst",
-];
-
-fn csv_row(row: &PpoLogRow) -> String {
-    let v = serde_json::to_value(row).expect("row serialises");
-    COLUMNS
-        .iter()
-        .map(|c| {
-            if v[*c].is_null() {
-                String::new()
-            } else {
-                v[*c].to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join(",")
-}
-
 fn mean_std(v: &[f64]) -> (f64, f64) {
     let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
     (
@@ -120,7 +88,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
         })?,
     )?;
     let mut csv = std::io::BufWriter::new(std::fs::File::create(a.out.join("metrics.csv"))?);
-    writeln!(csv, "{}", COLUMNS.join(","))?;
+    writeln!(csv, "{}", PpoLogRow::COLUMNS.join(","))?;
     let bar = ProgressBar::new(a.steps as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -139,7 +107,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
             last_return.unwrap_or(f64::NAN),
             row.sps
         ));
-        if let Err(e) = writeln!(csv, "{}", csv_row(row)).and_then(|_| csv.flush()) {
+        if let Err(e) = writeln!(csv, "{}", row.to_csv()).and_then(|_| csv.flush()) {
             io_err.get_or_insert(e);
         }
     };

@@ -30,8 +30,15 @@ pub trait Agent {
     /// A JSON description of everything π_0 depends on besides env and seed; runs with equal keys
     /// share a cached π_0.
     fn pretrain_key(&self) -> String;
-    /// Trains π_0 online in M_0 (`env_id`); reports e.g. its training return.
-    fn pretrain(&mut self, env_id: &str, seed: u64, progress: Progress) -> Result<Report>;
+    /// Trains π_0 online in M_0 (`env_id`), writing training logs (e.g. `metrics.csv`) into
+    /// `log_dir`; reports e.g. its training return.
+    fn pretrain(
+        &mut self,
+        env_id: &str,
+        seed: u64,
+        log_dir: &Path,
+        progress: Progress,
+    ) -> Result<Report>;
     /// Saves / loads π_0 alone (the cached part).
     fn save_pretrained(&self, dir: &Path) -> Result<()>;
     fn load_pretrained(&mut self, dir: &Path, env_id: &str) -> Result<()>;

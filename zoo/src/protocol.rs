@@ -7,7 +7,8 @@
 //! 100 · (1/N) Σ_{n=1..N} J_n(π_n) / J_0(π_0).
 //!
 //! Run folder: `config.toml` (the resolved config), `seed-S/state.json` (completed phases and
-//! their numbers, written atomically after every phase), `seed-S/pi0/`, `seed-S/data-N.npz`,
+//! their numbers, written atomically after every phase), `seed-S/pi0/` (and `pi0-metrics.csv`, π_0's
+//! training curve), `seed-S/data-N.npz`,
 //! `seed-S/policy-stage-N/`, and `results.json` / `stages.csv` once a seed finishes. Starting a
 //! run again with the same folder resumes after the last completed phase; a folder made with
 //! another config is refused. π_0 is cached under `cache/` keyed by env, the agent's pretraining
@@ -340,15 +341,15 @@ fn run_seed(
             )));
             (Report::new(), true)
         } else {
-            let rep = agent.pretrain(&spec.env, seed, &mut |_, f| {
-                ui(Event::Progress { fraction: f })
-            })?;
             // Written under a name of this process, then renamed into place unless another run
             // filled the entry meanwhile (runs of several methods may pretrain in parallel).
             let tmp = spec
                 .cache
                 .join(format!("{key}.partial-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&tmp);
+            let rep = agent.pretrain(&spec.env, seed, &tmp, &mut |_, f| {
+                ui(Event::Progress { fraction: f })
+            })?;
             agent.save_pretrained(&tmp)?;
             std::fs::write(tmp.join("done"), agent.pretrain_key())
                 .map_err(io("writing the π_0 cache"))?;
@@ -361,6 +362,10 @@ fn run_seed(
             (rep, false)
         };
         agent.save_pretrained(&pi0_dir)?;
+        // π_0's training curve travels with the cache entry into the run folder.
+        if cache_dir.join("metrics.csv").is_file() {
+            let _ = std::fs::copy(cache_dir.join("metrics.csv"), dir.join("pi0-metrics.csv"));
+        }
         let mut env = staged(spec, schedule, 0, seed)?;
         let returns = evaluate(
             &mut env,

@@ -245,6 +245,41 @@ pub struct PpoLogRow {
     pub kappa_wst: Option<f32>,
 }
 
+impl PpoLogRow {
+    /// The CSV columns of [`to_csv`](Self::to_csv), CleanRL's names.
+    pub const COLUMNS: &[&str] = &[
+        "global_step",
+        "charts/episodic_return",
+        "charts/episodic_length",
+        "charts/learning_rate",
+        "charts/SPS",
+        "losses/value_loss",
+        "losses/policy_loss",
+        "losses/entropy",
+        "losses/approx_kl",
+        "losses/clipfrac",
+        "losses/worst_q_loss",
+        "losses/robust_reg",
+        "charts/eps",
+        "charts/kappa_wst",
+    ];
+    /// One CSV line (no newline); missing values are empty cells.
+    pub fn to_csv(&self) -> String {
+        let v = serde_json::to_value(self).expect("row serialises");
+        Self::COLUMNS
+            .iter()
+            .map(|c| {
+                if v[*c].is_null() {
+                    String::new()
+                } else {
+                    v[*c].to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+}
+
 /// (x − mean) / (std + 1e-8) with the unbiased std, as PyTorch's `std()` in CleanRL.
 fn standardize(mut v: Vec<f32>) -> Vec<f32> {
     let b = v.len() as f32;

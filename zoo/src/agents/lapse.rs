@@ -56,8 +56,14 @@ impl Agent for LapseAgent {
     fn pretrain_key(&self) -> String {
         serde_json::to_string(&self.pretrain).expect("json")
     }
-    fn pretrain(&mut self, env_id: &str, seed: u64, progress: Progress) -> Result<Report> {
-        let (pi0, rep) = self.pretrain.run(env_id, seed, progress)?;
+    fn pretrain(
+        &mut self,
+        env_id: &str,
+        seed: u64,
+        log_dir: &Path,
+        progress: Progress,
+    ) -> Result<Report> {
+        let (pi0, rep) = self.pretrain.run(env_id, seed, log_dir, progress)?;
         self.policy = Some(LapsePolicy::new(pi0, self.max_action));
         Ok(rep)
     }

@@ -1,10 +1,12 @@
 //! π_0 for the vector tasks: Wocar-PPO (Lapse Eq. 5, C.1) or plain PPO, trained online in M_0.
 use crate::agent::{Progress, Report};
-use crate::error::{Result, ZooError};
+use crate::error::{Result, ZooError, io};
 use serde::{Deserialize, Serialize};
 use serl_algos::backbones::ppo::{self, PpoPolicy};
 use serl_algos::backbones::wocar_ppo::{self, WocarConfig};
 use serl_envs::Kwargs;
+use std::io::Write;
+use std::path::Path;
 
 /// `[pretrain]`: which backbone and its budget; everything else is Wocar's per-task setting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,14 +43,36 @@ impl PretrainConfig {
         w.ppo.seed = seed;
         w
     }
-    /// Trains π_0; reports `pretrain/final_train_return` (mean of the last logged episodes).
-    pub fn run(&self, env_id: &str, seed: u64, progress: Progress) -> Result<(PpoPolicy, Report)> {
+    /// Trains π_0, writing its training curve to `log_dir/metrics.csv` (CleanRL's columns) as it
+    /// goes; reports `pretrain/final_train_return` (the last logged episodes' mean return) and
+    /// `pretrain/env_steps_per_sec`.
+    pub fn run(
+        &self,
+        env_id: &str,
+        seed: u64,
+        log_dir: &Path,
+        progress: Progress,
+    ) -> Result<(PpoPolicy, Report)> {
+        std::fs::create_dir_all(log_dir).map_err(io(format!("creating {}", log_dir.display())))?;
+        let csv_path = log_dir.join("metrics.csv");
+        let mut csv = std::io::BufWriter::new(
+            std::fs::File::create(&csv_path)
+                .map_err(io(format!("creating {}", csv_path.display())))?,
+        );
+        writeln!(csv, "{}", ppo::PpoLogRow::COLUMNS.join(","))
+            .map_err(io(format!("writing {}", csv_path.display())))?;
+        let mut io_err = None;
+        let mut sps = 0.0;
         let w = self.wocar(env_id, seed);
         let total = w.ppo.total_steps.max(1) as f64;
         let mut last = f64::NAN;
         let mut cb = |r: &ppo::PpoLogRow| {
             if let Some(x) = r.episodic_return {
                 last = x;
+            }
+            sps = r.sps;
+            if let Err(e) = writeln!(csv, "{}", r.to_csv()).and_then(|_| csv.flush()) {
+                io_err.get_or_insert(e);
             }
             progress("pretrain", r.global_step as f64 / total);
         };
@@ -61,8 +85,12 @@ impl PretrainConfig {
                 )));
             }
         };
+        if let Some(e) = io_err {
+            return Err(io(format!("writing {}", csv_path.display()))(e));
+        }
         let mut rep = Report::new();
         rep.insert("pretrain/final_train_return".into(), last);
+        rep.insert("pretrain/env_steps_per_sec".into(), sps);
         Ok((policy, rep))
     }
 }
