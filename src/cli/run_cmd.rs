@@ -161,12 +161,21 @@ pub fn run(zoo: &Zoo, a: &RunArgs) -> Result<()> {
         .expect("template"),
     );
     let t0 = std::time::Instant::now();
+    let (mut phase_msg, mut last_part) = (String::new(), String::new());
     let results = protocol::run(zoo, &spec, &mut |e| match e {
         Event::Phase { seed, phase } => {
             bar.reset();
-            bar.set_message(format!("seed {seed}: {phase}"));
+            phase_msg = format!("seed {seed}: {phase}");
+            last_part.clear();
+            bar.set_message(phase_msg.clone());
         }
-        Event::Progress { fraction } => {
+        Event::Progress { part, fraction } => {
+            if part != last_part {
+                // A new part of the phase (reconstruction, then offline): restart the bar's ETA.
+                bar.reset();
+                last_part = part.to_string();
+                bar.set_message(format!("{phase_msg} ({part})"));
+            }
             bar.set_position((fraction.clamp(0.0, 1.0) * 1000.0) as u64)
         }
         Event::Message(m) if bar.is_hidden() => eprintln!("{m}"),

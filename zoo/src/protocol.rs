@@ -67,8 +67,8 @@ pub struct RunSpec {
 pub enum Event<'a> {
     /// A phase started (seed, phase name, stage index if any).
     Phase { seed: u64, phase: &'a str },
-    /// Fraction done of the running phase.
-    Progress { fraction: f64 },
+    /// Fraction done of the running phase, and of which part of it (`reconstruction`, `offline`).
+    Progress { part: &'a str, fraction: f64 },
     /// A line worth printing.
     Message(String),
 }
@@ -347,8 +347,8 @@ fn run_seed(
                 .cache
                 .join(format!("{key}.partial-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&tmp);
-            let rep = agent.pretrain(&spec.env, seed, &tmp, &mut |_, f| {
-                ui(Event::Progress { fraction: f })
+            let rep = agent.pretrain(&spec.env, seed, &tmp, &mut |part, f| {
+                ui(Event::Progress { part, fraction: f })
             })?;
             agent.save_pretrained(&tmp)?;
             std::fs::write(tmp.join("done"), agent.pretrain_key())
@@ -460,8 +460,8 @@ fn run_seed(
                 j_n,
                 seed: seed.wrapping_mul(1000).wrapping_add(n as u64),
             };
-            let report = agent.adapt(&data, &info, &mut |_, f| {
-                ui(Event::Progress { fraction: f })
+            let report = agent.adapt(&data, &info, &mut |part, f| {
+                ui(Event::Progress { part, fraction: f })
             })?;
             agent.save(&policy_dir(n + 1))?;
             loaded = n + 1;
