@@ -4,14 +4,17 @@
 //! - [`mlp`]: the MLP builder (sizes, activation, orthogonal or default init, output gain);
 //! - [`ibp`]: interval bound propagation through Linear/ReLU/Tanh layers (Gowal et al. 2018), used
 //!   by Wocar-PPO and RADIAL;
-//! - [`checkpoint`]: save/load of MLP weights, stamped with a format version and the shapes expected.
+//! - [`checkpoint`]: save/load of MLP weights, stamped with a format version and the shapes expected;
+//! - [`optim_state`]: save/load of optimiser states (burn records behind a versioned header).
 pub mod checkpoint;
 pub mod ibp;
 pub mod mlp;
+pub mod optim_state;
 
 pub use checkpoint::{load_mlp, save_mlp};
 pub use ibp::{Bounds, ibp_bounds};
 pub use mlp::{Activation, Init, Mlp, MlpConfig};
+pub use optim_state::{load_optimizer, save_optimizer};
 
 /// The CPU device (burn's flex backend). Learning uses `device().autodiff()`.
 pub fn device() -> burn::tensor::Device {

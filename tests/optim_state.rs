@@ -1,0 +1,102 @@
+//! Optimiser-state checkpoints: a network and its Adam state saved after some steps and loaded
+//! back take exactly the steps the uninterrupted run takes; without the saved state they do not;
+//! foreign, corrupt or mismatched files are refused.
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Tensor, TensorData};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use serl_algos::nn::{
+    Activation, Mlp, MlpConfig, device, load_mlp, load_optimizer, save_mlp, save_optimizer,
+};
+
+fn batch(k: usize) -> (Tensor<2>, Tensor<2>) {
+    let d = device().autodiff();
+    let x: Vec<f32> = (0..32 * 4)
+        .map(|i| ((i * 7 + k * 13) % 17) as f32 / 17.0 - 0.5)
+        .collect();
+    let y: Vec<f32> = x
+        .chunks(4)
+        .map(|r| r[0] * 2.0 - r[1] + r[2] * r[3])
+        .collect();
+    (
+        Tensor::from_data(TensorData::new(x, [32, 4]), &d),
+        Tensor::from_data(TensorData::new(y, [32, 1]), &d),
+    )
+}
+
+fn step(net: Mlp, opt: &mut ModuleOptimizer, k: usize) -> Mlp {
+    let (x, y) = batch(k);
+    let loss = (net.forward(x) - y).powi_scalar(2).mean();
+    let grads = GradientsParams::from_grads(loss.backward(), &net);
+    opt.step(1e-2, net, grads)
+}
+
+fn weights(net: &Mlp) -> Vec<(Vec<f32>, Vec<f32>)> {
+    net.valid().weights()
+}
+
+#[test]
+fn a_resumed_optimiser_takes_the_same_steps() {
+    let cfg = MlpConfig::new(vec![4, 16, 16, 1], Activation::Tanh);
+    let mut net = cfg.init(&device().autodiff(), &mut StdRng::seed_from_u64(0));
+    let mut opt = AdamConfig::new().init();
+    for k in 0..5 {
+        net = step(net, &mut opt, k);
+    }
+    let dir = std::env::temp_dir().join(format!("serl-bench-optim-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    save_mlp(&dir.join("net.mlp"), "test/net", &cfg, &net.valid()).unwrap();
+    save_optimizer(&dir.join("net.optim"), "test/net", &opt, &net.param_ids()).unwrap();
+    // The uninterrupted run.
+    let mut a = net.clone();
+    for k in 5..10 {
+        a = step(a, &mut opt, k);
+    }
+    // Resumed from the files.
+    let loaded = load_mlp(&dir.join("net.mlp"), "test/net", &cfg, &device().autodiff()).unwrap();
+    let n = loaded.param_ids().len();
+    let (mut opt2, ids) = load_optimizer(
+        &dir.join("net.optim"),
+        "test/net",
+        AdamConfig::new().init(),
+        n,
+    )
+    .unwrap();
+    let mut b = loaded.with_param_ids(&ids).unwrap();
+    for k in 5..10 {
+        b = step(b, &mut opt2, k);
+    }
+    assert_eq!(weights(&a), weights(&b), "resumed steps differ");
+    // A fresh optimiser (no saved moments) takes other steps.
+    let mut c = load_mlp(&dir.join("net.mlp"), "test/net", &cfg, &device().autodiff()).unwrap();
+    let mut fresh = AdamConfig::new().init();
+    for k in 5..10 {
+        c = step(c, &mut fresh, k);
+    }
+    assert_ne!(weights(&a), weights(&c));
+    // Refusals.
+    let fresh = || AdamConfig::new().init();
+    let e = load_optimizer(&dir.join("net.optim"), "other/net", fresh(), n)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("other/net"), "{e}");
+    let e = load_optimizer(&dir.join("net.optim"), "test/net", fresh(), n + 2)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("parameters"), "{e}");
+    let e = load_optimizer(&dir.join("net.mlp"), "test/net", fresh(), n)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("magic"), "{e}");
+    let mut bytes = std::fs::read(dir.join("net.optim")).unwrap();
+    bytes.truncate(bytes.len() / 2);
+    std::fs::write(dir.join("cut.optim"), bytes).unwrap();
+    assert!(load_optimizer(&dir.join("cut.optim"), "test/net", fresh(), n).is_err());
+    assert!(
+        cfg.init(&device(), &mut StdRng::seed_from_u64(1))
+            .with_param_ids(&ids[..2])
+            .is_err()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
