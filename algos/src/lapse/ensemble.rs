@@ -201,10 +201,17 @@ impl LapsePolicy {
         let w = match &self.stages[n - 1].recon_weights {
             Some(w) => w.clone(),
             None => {
+                // A file from before recon_weights were stored: π_n's live members.
                 let mut w = self.weights();
                 w[n] = 0.0;
                 let t: f64 = w.iter().sum();
-                w.iter_mut().for_each(|x| *x /= t.max(f64::MIN_POSITIVE));
+                if t <= 0.0 {
+                    return Err(AlgoError::Invalid(
+                        "π_n's members were pruned and this file does not keep π^recon's weights"
+                            .into(),
+                    ));
+                }
+                w.iter_mut().for_each(|x| *x /= t);
                 w
             }
         };
