@@ -24,6 +24,25 @@ struct Header {
     shapes: Vec<[usize; 2]>,
 }
 
+/// Splits a framed file — `magic`, a little-endian u32 header length, the header, the body — into
+/// (header, body); `what` names the kind of checkpoint in the error.
+pub(crate) fn read_framed<'a>(
+    bytes: &'a [u8],
+    magic: &[u8; 8],
+    what: &str,
+) -> std::result::Result<(&'a [u8], &'a [u8]), String> {
+    if bytes.len() < 12 || &bytes[..8] != magic {
+        return Err(format!(
+            "not a serl-bench {what} checkpoint (bad magic bytes)"
+        ));
+    }
+    let hlen = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
+    let header = bytes
+        .get(12..12 + hlen)
+        .ok_or_else(|| "truncated header".to_string())?;
+    Ok((header, &bytes[12 + hlen..]))
+}
+
 /// Writes `mlp` (built from `config`) as `kind`. Written to a temporary file first, then renamed,
 /// so an interrupted save never leaves a half-written checkpoint behind.
 pub fn save_mlp(path: &Path, kind: &str, config: &MlpConfig, mlp: &Mlp) -> Result<()> {
@@ -66,15 +85,7 @@ pub fn load_mlp(path: &Path, kind: &str, expected: &MlpConfig, device: &Device) 
         message,
     };
     let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
-    if bytes.len() < 12 || &bytes[..8] != MAGIC {
-        return Err(bad(
-            "not a serl-bench network checkpoint (bad magic bytes)".into()
-        ));
-    }
-    let hlen = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
-    let body = bytes
-        .get(12..12 + hlen)
-        .ok_or_else(|| bad("truncated header".into()))?;
+    let (body, data) = read_framed(&bytes, MAGIC, "network").map_err(bad)?;
     let header: Header =
         serde_json::from_slice(body).map_err(|e| bad(format!("corrupt header: {e}")))?;
     if header.version != VERSION {
@@ -115,7 +126,6 @@ pub fn load_mlp(path: &Path, kind: &str, expected: &MlpConfig, device: &Device) 
         )));
     }
     let n_floats: usize = want.iter().map(|[i, o]| i * o + o).sum();
-    let data = &bytes[12 + hlen..];
     if data.len() != 4 * n_floats {
         return Err(bad(format!(
             "{} weight bytes, the header announces {} (truncated or corrupt file)",

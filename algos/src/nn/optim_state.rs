@@ -106,15 +106,7 @@ pub fn load_optimizer(
         message: m,
     };
     let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
-    if bytes.len() < 12 || &bytes[..8] != MAGIC {
-        return Err(bad(
-            "not a serl-bench optimiser checkpoint (bad magic bytes)".into(),
-        ));
-    }
-    let hlen = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
-    let body = bytes
-        .get(12..12 + hlen)
-        .ok_or_else(|| bad("truncated header".into()))?;
+    let (body, record) = super::checkpoint::read_framed(&bytes, MAGIC, "optimiser").map_err(bad)?;
     let header: Header =
         serde_json::from_slice(body).map_err(|e| bad(format!("corrupt header: {e}")))?;
     if header.version != OPTIM_VERSION {
@@ -135,7 +127,7 @@ pub fn load_optimizer(
             header.param_ids.len()
         )));
     }
-    let record = bytes[12 + hlen..].to_vec();
+    let record = record.to_vec();
     let opt = optimizer
         .from_bytes(burn::tensor::Bytes::from_bytes_vec(record))
         .map_err(|e| bad(format!("corrupt optimiser state: {e:?}")))?;

@@ -5,7 +5,6 @@ use super::pretrain::PretrainConfig;
 use crate::agent::{Agent, Progress, Report, StageInfo};
 use crate::config::section;
 use crate::error::{Result, ZooError};
-use serl_algos::backbones::ppo::PpoPolicy;
 use serl_algos::lapse::{self, LapseConfig, LapsePolicy};
 use serl_evolutions::Dataset;
 use std::path::Path;
@@ -71,12 +70,7 @@ impl Agent for LapseAgent {
         Ok(self.policy()?.pi0.save(dir)?)
     }
     fn load_pretrained(&mut self, dir: &Path, env_id: &str) -> Result<()> {
-        let env = serl_envs::make(env_id)?;
-        let pi0 = PpoPolicy::load(
-            dir,
-            env.observation_space().flat_dim(),
-            env.action_space().flat_dim(),
-        )?;
+        let pi0 = super::pretrain::load_pi0(dir, env_id)?;
         self.policy = Some(LapsePolicy::new(pi0, self.max_action));
         Ok(())
     }

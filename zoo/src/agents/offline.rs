@@ -53,12 +53,7 @@ impl Agent for OfflineAgent {
         Ok(p.save(dir)?)
     }
     fn load_pretrained(&mut self, dir: &Path, env_id: &str) -> Result<()> {
-        let env = serl_envs::make(env_id)?;
-        self.pi0 = Some(PpoPolicy::load(
-            dir,
-            env.observation_space().flat_dim(),
-            env.action_space().flat_dim(),
-        )?);
+        self.pi0 = Some(super::pretrain::load_pi0(dir, env_id)?);
         Ok(())
     }
     fn act(&self, obs: &[f64]) -> Result<Vec<f32>> {

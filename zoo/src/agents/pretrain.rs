@@ -32,6 +32,16 @@ impl Default for PretrainConfig {
     }
 }
 
+/// Loads a π_0 saved for `env_id` (its observation and action sizes checked).
+pub fn load_pi0(dir: &Path, env_id: &str) -> Result<PpoPolicy> {
+    let env = serl_envs::make(env_id)?;
+    Ok(PpoPolicy::load(
+        dir,
+        env.observation_space().flat_dim(),
+        env.action_space().flat_dim(),
+    )?)
+}
+
 impl PretrainConfig {
     /// The full backbone config for `env_id` and `seed`.
     pub fn wocar(&self, env_id: &str, seed: u64) -> WocarConfig {
