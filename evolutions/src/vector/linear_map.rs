@@ -79,13 +79,11 @@ impl LinearMap {
         });
         let cond = sv.iter().cloned().fold(f64::MIN, f64::max)
             / sv.iter().cloned().fold(f64::MAX, f64::min);
-        let pinv = a
-            .clone()
-            .pseudo_inverse(1e-12)
-            .map_err(|e| EvoError::Invalid {
-                op: Self::KIND,
-                message: e.to_string(),
-            })?;
+        // A = U Σ Vᵀ with orthonormal columns in U and V, so A⁺ = V Σ⁻¹ Uᵀ exactly (a numerical
+        // pseudo-inverse of the product lost up to 1e-2 on some tall matrices).
+        let sigma_inv =
+            DMatrix::from_diagonal(&DVector::from_iterator(k, sv.iter().map(|s| 1.0 / s)));
+        let pinv = &v * sigma_inv * u.transpose();
         let output = Layout::Vector(vec![Segment {
             name: "linear_map".into(),
             dim: m,
