@@ -1,6 +1,6 @@
 //! The SERL protocol end to end through the command line, in the quick preset: a Lapse run with
 //! its outputs, determinism for a seed (a second run from the cached π_0 gives the same numbers),
-//! resuming after an interruption between phases, refusal of a mismatched config and of a corrupt
+//! resuming after an interruption between phases and after a kill during π_0's pretraining, refusal of a mismatched config and of a corrupt
 //! checkpoint, and clear errors for unknown algorithms and config keys.
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -112,6 +112,46 @@ fn the_quick_protocol_runs_resumes_and_refuses_mismatches() {
     assert!(!err.contains("stage 1 J"), "stage 1 was redone: {err}");
     assert_eq!(stage_returns(&b), j);
 
+    // Killed during π_0's pretraining (fresh cache): the rerun resumes from the training
+    // checkpoint and ends with the same π_0 (byte for byte) and the same numbers.
+    let (c, cache2) = (scratch("c"), scratch("cache2"));
+    let mut child = bin()
+        .args([
+            "--algo", "lapse", "--env", "hopper", "--preset", "quick", "--seeds", "0",
+        ])
+        .arg("--out")
+        .arg(&c)
+        .arg("--cache")
+        .arg(&cache2)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let ck = c.join("seed-0/pi0-train/checkpoint/state/state.json");
+    let waited = std::time::Instant::now();
+    while !ck.is_file() && waited.elapsed().as_secs() < 300 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(ck.is_file(), "no training checkpoint appeared");
+    let o = run(&c, &cache2, &[]);
+    ok(&o);
+    assert_eq!(stage_returns(&c), j);
+    let pi0 = |cache: &Path| {
+        let entry = std::fs::read_dir(cache)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.join("done").is_file())
+            .expect("a cache entry");
+        std::fs::read(entry.join("actor.mlp")).unwrap()
+    };
+    assert_eq!(pi0(&cache2), pi0(&cache), "resumed π_0 differs");
+    assert!(
+        !c.join("seed-0/pi0-train").exists(),
+        "the training folder is removed once π_0 is cached"
+    );
+
     // Another config in the same folder is refused.
     let o = run(&b, &cache, &["--set", "lapse.recon.iterations=301"]);
     assert!(!o.status.success());
@@ -134,7 +174,7 @@ fn the_quick_protocol_runs_resumes_and_refuses_mismatches() {
         "first quick run {first:.1} s, whole test {:.1} s",
         t0.elapsed().as_secs_f64()
     );
-    for d in [a, b, cache] {
+    for d in [a, b, c, cache, cache2] {
         let _ = std::fs::remove_dir_all(d);
     }
 }

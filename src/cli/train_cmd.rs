@@ -5,6 +5,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use serl_algos::backbones::ppo::{self, PpoLogRow, PpoPolicy};
+use serl_algos::backbones::train_checkpoint::{self, TrainCheckpoint};
 use serl_algos::backbones::wocar_ppo::{self, WocarConfig};
 use serl_envs::{Env, make_with, parse_kwargs};
 use std::io::Write;
@@ -31,6 +32,10 @@ pub struct TrainArgs {
     /// Episodes of the final deterministic evaluation.
     #[arg(long, default_value_t = 10)]
     pub eval_episodes: usize,
+    /// Iterations (rollouts of 2,048 steps) between training checkpoints in `OUT/checkpoint/`;
+    /// a run started again with the same `--out` resumes from the last one bit-exactly.
+    #[arg(long, default_value_t = 10)]
+    pub checkpoint_every: usize,
 }
 
 #[derive(Args, Debug)]
@@ -78,6 +83,26 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     wocar.ppo.seed = a.seed;
     let robust = a.algo == "wocar-ppo";
     let cfg = wocar.ppo.clone();
+    if a.out.join("summary.json").is_file() {
+        bail!(
+            "{} holds a finished run (summary.json); choose another --out or delete it",
+            a.out.display()
+        );
+    }
+    if a.checkpoint_every == 0 {
+        bail!("--checkpoint-every must be ≥ 1");
+    }
+    let ck = TrainCheckpoint {
+        dir: a.out.join("checkpoint"),
+        every: a.checkpoint_every,
+    };
+    let resumed = ck.exists();
+    if resumed {
+        eprintln!(
+            "resuming from the training checkpoint in {} (replaying its actions first)",
+            ck.dir.display()
+        );
+    }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     std::fs::write(
         a.out.join("config.json"),
@@ -112,9 +137,9 @@ pub fn train(a: &TrainArgs) -> Result<()> {
         }
     };
     let (policy, log) = if robust {
-        wocar_ppo::train(spec.id, &kw, &wocar, &mut on_row)?
+        wocar_ppo::train_checkpointed(spec.id, &kw, &wocar, &ck, &mut on_row)?
     } else {
-        ppo::train(spec.id, &kw, &cfg, &mut on_row)?
+        ppo::train_checkpointed(spec.id, &kw, &cfg, &ck, &mut on_row)?
     };
     bar.finish_and_clear();
     if let Some(e) = io_err {
@@ -130,13 +155,17 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let summary = serde_json::json!({
         "algo": a.algo, "env": spec.id, "steps": steps_done, "seed": a.seed,
         "final_return": m, "final_return_std": s, "eval_returns": returns,
-        "wall_s": wall, "env_steps_per_sec": steps_done as f64 / wall,
+        // A resumed run's wall time is this process's; its speed is the training loop's since
+        // the resume (the last row's steps/s).
+        "wall_s": wall, "resumed": resumed,
+        "env_steps_per_sec": if resumed { log.last().map_or(0.0, |r| r.sps) } else { steps_done as f64 / wall },
         "robustness": rob,
     });
     std::fs::write(
         a.out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
+    train_checkpoint::remove(&ck)?;
     println!("{summary}");
     Ok(())
 }

@@ -31,7 +31,8 @@ pub trait Agent {
     /// share a cached π_0.
     fn pretrain_key(&self) -> String;
     /// Trains π_0 online in M_0 (`env_id`), writing training logs (e.g. `metrics.csv`) into
-    /// `log_dir`; reports e.g. its training return.
+    /// `log_dir`; reports e.g. its training return. `log_dir` lies in the run folder and survives
+    /// an interruption: an agent may keep a training checkpoint there and resume from it.
     fn pretrain(
         &mut self,
         env_id: &str,

@@ -341,16 +341,23 @@ fn run_seed(
             )));
             (Report::new(), true)
         } else {
-            // Written under a name of this process, then renamed into place unless another run
-            // filled the entry meanwhile (runs of several methods may pretrain in parallel).
+            // Trained in the run folder (an interrupted pretraining resumes from its checkpoint
+            // there), then written under a name of this process and renamed into the cache
+            // unless another run filled the entry meanwhile (runs of several methods may
+            // pretrain in parallel).
+            let train_dir = dir.join("pi0-train");
+            let rep = agent.pretrain(&spec.env, seed, &train_dir, &mut |part, f| {
+                ui(Event::Progress { part, fraction: f })
+            })?;
             let tmp = spec
                 .cache
                 .join(format!("{key}.partial-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&tmp);
-            let rep = agent.pretrain(&spec.env, seed, &tmp, &mut |part, f| {
-                ui(Event::Progress { part, fraction: f })
-            })?;
             agent.save_pretrained(&tmp)?;
+            if train_dir.join("metrics.csv").is_file() {
+                std::fs::copy(train_dir.join("metrics.csv"), tmp.join("metrics.csv"))
+                    .map_err(io("writing the π_0 cache"))?;
+            }
             std::fs::write(tmp.join("done"), agent.pretrain_key())
                 .map_err(io("writing the π_0 cache"))?;
             if cache_dir.join("done").is_file() {
@@ -359,6 +366,7 @@ fn run_seed(
                 let _ = std::fs::remove_dir_all(&cache_dir);
                 std::fs::rename(&tmp, &cache_dir).map_err(io("filling the π_0 cache"))?;
             }
+            let _ = std::fs::remove_dir_all(&train_dir);
             (rep, false)
         };
         agent.save_pretrained(&pi0_dir)?;

@@ -2,9 +2,11 @@
 //!
 //! - [`ppo`]: PPO for continuous actions (Schulman et al. 2017), CleanRL/Wocar settings;
 //! - [`wocar_ppo`]: Wocar-PPO (Liang et al. 2022), worst-case-aware robust PPO — Lapse's π_0;
-//! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021).
+//! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021);
+//! - [`train_checkpoint`]: bit-exact resume of interrupted PPO / Wocar-PPO runs.
 pub mod ppo;
 pub mod td3_bc;
+pub mod train_checkpoint;
 pub mod wocar_ppo;
 
 use crate::error::{AlgoError, Result};

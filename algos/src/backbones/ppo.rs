@@ -17,9 +17,12 @@
 //! Two differences from CleanRL, both stated: burn clips the gradient norm per parameter tensor,
 //! CleanRL over all parameters jointly; and an episode's end, terminated or truncated, stops
 //! bootstrapping in GAE as in CleanRL (`next_done`).
+use super::train_checkpoint::{self, RngState, TrainCheckpoint};
 use super::wocar_ppo::{QBatch, WocarConfig, WocarState};
 use crate::error::{AlgoError, Result};
-use crate::nn::{Activation, Mlp, MlpConfig, device, load_mlp, save_mlp};
+use crate::nn::{
+    Activation, Mlp, MlpConfig, device, load_mlp, load_optimizer, save_mlp, save_optimizer,
+};
 use burn::grad_clipping::GradientClippingConfig;
 use burn::module::{Module, Param};
 use burn::optim::{AdamConfig, GradientsParams};
@@ -27,6 +30,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
+use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 use serl_envs::wrappers::{ClipAction, NormalizeReward, RecordEpisodeStatistics, RunningMeanStd};
@@ -213,7 +217,7 @@ impl PpoPolicy {
 }
 
 /// One row of training metrics (CleanRL's namespaced names).
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct PpoLogRow {
     pub global_step: usize,
     #[serde(rename = "charts/episodic_return")]
@@ -328,15 +332,122 @@ pub fn train(
     cfg: &PpoConfig,
     on_iteration: &mut dyn FnMut(&PpoLogRow),
 ) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
-    train_impl(env_id, kwargs, cfg, None, on_iteration)
+    train_impl(env_id, kwargs, cfg, None, None, on_iteration)
 }
 
-/// PPO's loop; with `wocar` it is Wocar-PPO (the three additions of [`super::wocar_ppo`]).
+/// [`train`] with checkpoints in `checkpoint.dir`: a checkpoint found there is resumed
+/// bit-exactly ([`super::train_checkpoint`]); its log rows are passed to `on_iteration` first.
+pub fn train_checkpointed(
+    env_id: &str,
+    kwargs: &Kwargs,
+    cfg: &PpoConfig,
+    checkpoint: &TrainCheckpoint,
+    on_iteration: &mut dyn FnMut(&PpoLogRow),
+) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
+    train_impl(env_id, kwargs, cfg, None, Some(checkpoint), on_iteration)
+}
+
+type Wrapped = NormalizeReward<ClipAction<RecordEpisodeStatistics<Box<dyn Env>>>>;
+
+/// The environment side of the loop: CleanRL's wrapper stack, spelled out, and the running
+/// observation statistics (kept here, where they stay reachable for the saved policy), advanced
+/// one action at a time. Training and a checkpoint's replay share it.
+struct Stepper {
+    env: Wrapped,
+    obs_rms: RunningMeanStd,
+    raw: Vec<f64>,
+    /// The normalised observation the next action is taken on.
+    next_obs: Vec<f32>,
+    /// Whether the episode ended at the last step (`next_obs` is then a reset observation).
+    next_done: f32,
+    obs_clip: f64,
+}
+
+struct Stepped {
+    reward: f64,
+    terminated: bool,
+    /// (return, length) when an episode ended.
+    episode: Option<(f64, f64)>,
+    /// s′ normalised, when the episode ended (otherwise s′ is `next_obs`).
+    terminal_obs: Option<Vec<f32>>,
+}
+
+impl Stepper {
+    fn new(env_id: &str, kwargs: &Kwargs, cfg: &PpoConfig) -> Result<Self> {
+        let env = serl_envs::make_with(env_id, kwargs)?;
+        let mut env = NormalizeReward::new(
+            ClipAction::new(RecordEpisodeStatistics::new(env)),
+            cfg.gamma,
+        );
+        let obs_dim = env.observation_space().flat_dim();
+        let raw = env
+            .reset(Some(cfg.seed))?
+            .0
+            .into_vector()
+            .ok_or_else(|| AlgoError::Invalid("PPO needs vector observations".into()))?;
+        let mut obs_rms = RunningMeanStd::new(obs_dim);
+        obs_rms.update(&raw);
+        let next_obs = normalize_obs(&obs_rms, &raw, cfg.obs_clip);
+        Ok(Self {
+            env,
+            obs_rms,
+            raw,
+            next_obs,
+            next_done: 0.0,
+            obs_clip: cfg.obs_clip,
+        })
+    }
+
+    fn step(&mut self, a: Vec<f32>) -> Result<Stepped> {
+        let s = self.env.step(&Action::Continuous(a))?;
+        let done = s.done();
+        self.next_done = if done { 1.0 } else { 0.0 };
+        let episode = match (s.info.get("episode_r"), s.info.get("episode_l")) {
+            (Some(r), Some(l)) => Some((r, l)),
+            _ => None,
+        };
+        let step_obs = s.obs.into_vector().expect("vector observations");
+        let mut terminal_obs = None;
+        if done {
+            terminal_obs = Some(normalize_obs(&self.obs_rms, &step_obs, self.obs_clip));
+            self.raw = self
+                .env
+                .reset(None)?
+                .0
+                .into_vector()
+                .expect("vector observations");
+        } else {
+            self.raw = step_obs;
+        }
+        self.obs_rms.update(&self.raw);
+        self.next_obs = normalize_obs(&self.obs_rms, &self.raw, self.obs_clip);
+        Ok(Stepped {
+            reward: s.reward,
+            terminated: s.terminated,
+            episode,
+            terminal_obs,
+        })
+    }
+}
+
+fn log_std_of(model: &ActorCritic) -> Result<Vec<f32>> {
+    model
+        .log_std
+        .val()
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| AlgoError::Invalid(format!("{e:?}")))
+}
+
+/// PPO's loop; with `wocar` it is Wocar-PPO (the three additions of [`super::wocar_ppo`]); with
+/// `checkpoint` it saves itself every `checkpoint.every` iterations and resumes from a checkpoint
+/// it finds.
 pub(crate) fn train_impl(
     env_id: &str,
     kwargs: &Kwargs,
     cfg: &PpoConfig,
     wocar: Option<&WocarConfig>,
+    checkpoint: Option<&TrainCheckpoint>,
     on_iteration: &mut dyn FnMut(&PpoLogRow),
 ) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
     if cfg.num_steps == 0
@@ -349,56 +460,119 @@ pub(crate) fn train_impl(
             cfg.num_steps, cfg.num_minibatches, cfg.total_steps
         )));
     }
-    // The wrapper stack, spelled out (observation normalisation is done below, where its
-    // statistics stay reachable for the saved policy).
-    let env = serl_envs::make_with(env_id, kwargs)?;
-    let mut env = NormalizeReward::new(
-        ClipAction::new(RecordEpisodeStatistics::new(env)),
-        cfg.gamma,
-    );
-    let obs_dim = env.observation_space().flat_dim();
-    let act_dim = env.action_space().flat_dim();
-    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    if checkpoint.is_some_and(|c| c.every == 0) {
+        return Err(AlgoError::Invalid(
+            "checkpoint interval must be ≥ 1 iteration".into(),
+        ));
+    }
+    let mut stepper = Stepper::new(env_id, kwargs, cfg)?;
+    let obs_dim = stepper.env.observation_space().flat_dim();
+    let act_dim = stepper.env.action_space().flat_dim();
+    // ChaCha12 is the generator behind `StdRng` (same stream for the same seed); used directly
+    // because its position can be saved and restored.
+    let mut rng = ChaCha12Rng::seed_from_u64(cfg.seed);
     let train_dev = device().autodiff();
     let plain = device();
     let (actor_cfg, critic_cfg) = nets(obs_dim, act_dim, &cfg.hidden);
     let mut model = ActorCritic {
-        actor: actor_cfg.init(&train_dev, &mut rng),
-        critic: critic_cfg.init(&train_dev, &mut rng),
+        actor: actor_cfg.init_with(&train_dev, &mut rng),
+        critic: critic_cfg.init_with(&train_dev, &mut rng),
         log_std: Param::from_tensor(Tensor::zeros([act_dim], &train_dev)),
     };
     let mut robust = wocar.map(|w| WocarState::new(w, obs_dim, act_dim, &mut rng));
-    let mut opt = AdamConfig::new()
-        .with_epsilon(1e-5)
-        .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.max_grad_norm)))
-        .init();
-    let mut obs_rms = RunningMeanStd::new(obs_dim);
-    let norm = |rms: &RunningMeanStd, x: &[f64]| normalize_obs(rms, x, cfg.obs_clip);
-    let (obs0, _) = env.reset(Some(cfg.seed))?;
-    let mut raw = obs0
-        .into_vector()
-        .ok_or_else(|| AlgoError::Invalid("PPO needs vector observations".into()))?;
-    obs_rms.update(&raw);
-    let mut next_obs = norm(&obs_rms, &raw);
-    let mut next_done = 0.0f32;
+    let new_opt = || {
+        AdamConfig::new()
+            .with_epsilon(1e-5)
+            .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.max_grad_norm)))
+            .init()
+    };
+    let mut opt = new_opt();
     let (t_n, iterations) = (cfg.num_steps, cfg.total_steps / cfg.num_steps);
     let mb = t_n / cfg.num_minibatches;
     let mut log = Vec::new();
-    let mut global_step = 0;
+    let (mut global_step, mut first_it) = (0, 0);
+    let fingerprint = serde_json::json!({
+        "env": env_id,
+        "kwargs": format!("{kwargs:?}"),
+        "ppo": cfg,
+        "wocar": wocar,
+    });
+    // Resume: networks, optimisers and random streams from the files, the env by replaying the
+    // recorded actions.
+    if let Some(ck) = checkpoint
+        && let Some((dir, saved)) = train_checkpoint::load(ck, &fingerprint)?
+    {
+        let bad = |m: String| AlgoError::Checkpoint {
+            path: dir.display().to_string(),
+            message: m,
+        };
+        if saved.iteration > iterations
+            || saved.global_step != saved.iteration * t_n
+            || saved.log.len() != saved.iteration
+            || saved.log_std.len() != act_dim
+        {
+            return Err(bad("inconsistent training checkpoint".into()));
+        }
+        let actor = load_mlp(
+            &dir.join("actor.mlp"),
+            "ppo/actor_mean",
+            &actor_cfg,
+            &train_dev,
+        )?;
+        let critic = load_mlp(
+            &dir.join("critic.mlp"),
+            "ppo/critic",
+            &critic_cfg,
+            &train_dev,
+        )?;
+        let log_std = Tensor::from_data(
+            TensorData::new(saved.log_std.clone(), [act_dim]),
+            &train_dev,
+        );
+        let loaded = ActorCritic {
+            actor,
+            critic,
+            log_std: Param::from_tensor(log_std),
+        };
+        let (o, ids) = load_optimizer(
+            &dir.join("model.optim"),
+            "ppo/actor_critic",
+            new_opt(),
+            loaded.param_ids().len(),
+        )?;
+        model = loaded.with_param_ids(&ids)?;
+        opt = o;
+        rng = saved.rng.restore().map_err(bad)?;
+        if let Some(w) = wocar {
+            let r = saved
+                .wocar_rng
+                .as_ref()
+                .ok_or_else(|| bad("no Wocar-PPO state in a Wocar-PPO checkpoint".into()))?;
+            robust = Some(WocarState::load_state(w, obs_dim, act_dim, &dir, r)?);
+        }
+        let actions = train_checkpoint::read_actions(ck, saved.global_step * act_dim)?;
+        for a in actions.chunks_exact(act_dim) {
+            stepper.step(a.to_vec())?;
+        }
+        (global_step, first_it) = (saved.global_step, saved.iteration);
+        log = saved.log;
+        for row in &log {
+            on_iteration(row);
+        }
+    } else if let Some(ck) = checkpoint {
+        // A fresh run: no stale actions from an unfinished first iteration.
+        train_checkpoint::remove(ck)?;
+    }
     let start = std::time::Instant::now();
-    for it in 0..iterations {
+    let start_step = global_step;
+    for it in first_it..iterations {
         let lr = if cfg.anneal_lr {
             cfg.learning_rate * (1.0 - it as f64 / iterations as f64)
         } else {
             cfg.learning_rate
         };
         let acting = model.valid();
-        let log_std: Vec<f32> = acting
-            .log_std
-            .val()
-            .into_data()
-            .try_to_vec::<f32>()
-            .map_err(|e| AlgoError::Invalid(format!("{e:?}")))?;
+        let log_std = log_std_of(&acting)?;
         let (mut next_obs_b, mut term_b) = (Vec::with_capacity(t_n * obs_dim), vec![0f32; t_n]);
         let (mut obs_b, mut act_b, mut logp_b, mut rew_b, mut done_b, mut val_b) = (
             Vec::with_capacity(t_n * obs_dim),
@@ -411,10 +585,10 @@ pub(crate) fn train_impl(
         let (mut ep_r, mut ep_l) = (Vec::new(), Vec::new());
         for t in 0..t_n {
             global_step += 1;
-            obs_b.extend_from_slice(&next_obs);
-            done_b[t] = next_done;
-            let mean = acting.actor.forward_one(&next_obs, &plain);
-            val_b[t] = acting.critic.forward_one(&next_obs, &plain)[0];
+            obs_b.extend_from_slice(&stepper.next_obs);
+            done_b[t] = stepper.next_done;
+            let mean = acting.actor.forward_one(&stepper.next_obs, &plain);
+            val_b[t] = acting.critic.forward_one(&stepper.next_obs, &plain)[0];
             let mut a = Vec::with_capacity(act_dim);
             let mut lp = 0.0f32;
             for (m, ls) in mean.iter().zip(&log_std) {
@@ -424,34 +598,21 @@ pub(crate) fn train_impl(
             }
             logp_b[t] = lp;
             act_b.extend_from_slice(&a);
-            let s = env.step(&Action::Continuous(a))?;
+            let s = stepper.step(a)?;
             rew_b[t] = s.reward.clamp(-cfg.reward_clip, cfg.reward_clip) as f32;
-            next_done = if s.done() { 1.0 } else { 0.0 };
-            if let (Some(r), Some(l)) = (s.info.get("episode_r"), s.info.get("episode_l")) {
+            if let Some((r, l)) = s.episode {
                 ep_r.push(r);
                 ep_l.push(l);
             }
             term_b[t] = if s.terminated { 1.0 } else { 0.0 };
-            let done = s.done();
-            let step_obs = s.obs.into_vector().expect("vector observations");
-            if done {
-                next_obs_b.extend(norm(&obs_rms, &step_obs));
-                raw = env
-                    .reset(None)?
-                    .0
-                    .into_vector()
-                    .expect("vector observations");
-            } else {
-                raw = step_obs;
-            }
-            obs_rms.update(&raw);
-            next_obs = norm(&obs_rms, &raw);
-            if !done {
-                next_obs_b.extend_from_slice(&next_obs);
+            match s.terminal_obs {
+                Some(o) => next_obs_b.extend(o),
+                None => next_obs_b.extend_from_slice(&stepper.next_obs),
             }
         }
+        let (next_obs, next_done) = (&stepper.next_obs, stepper.next_done);
         // GAE.
-        let next_value = acting.critic.forward_one(&next_obs, &plain)[0];
+        let next_value = acting.critic.forward_one(next_obs, &plain)[0];
         let adv = gae(
             &rew_b,
             &val_b,
@@ -578,7 +739,7 @@ pub(crate) fn train_impl(
             episodic_length: (!ep_l.is_empty())
                 .then(|| ep_l.iter().sum::<f64>() / ep_l.len() as f64),
             learning_rate: lr,
-            sps: global_step as f64 / start.elapsed().as_secs_f64(),
+            sps: (global_step - start_step) as f64 / start.elapsed().as_secs_f64(),
             value_loss: stats[0] / n_stats,
             policy_loss: stats[1] / n_stats,
             entropy: stats[2] / n_stats,
@@ -591,20 +752,56 @@ pub(crate) fn train_impl(
         };
         on_iteration(&row);
         log.push(row);
+        if let Some(ck) = checkpoint {
+            train_checkpoint::append_actions(ck, &act_b)?;
+            if (it + 1) % ck.every == 0 && it + 1 < iterations {
+                let saved = train_checkpoint::Saved {
+                    format: train_checkpoint::FORMAT.into(),
+                    fingerprint: fingerprint.clone(),
+                    iteration: it + 1,
+                    global_step,
+                    rng: RngState::of(&rng),
+                    wocar_rng: robust.as_ref().map(|w| w.rng_state()),
+                    log_std: log_std_of(&model.valid())?,
+                    log: log.clone(),
+                };
+                let write = |dir: &Path| -> Result<()> {
+                    let acting = model.valid();
+                    save_mlp(
+                        &dir.join("actor.mlp"),
+                        "ppo/actor_mean",
+                        &actor_cfg,
+                        &acting.actor,
+                    )?;
+                    save_mlp(
+                        &dir.join("critic.mlp"),
+                        "ppo/critic",
+                        &critic_cfg,
+                        &acting.critic,
+                    )?;
+                    save_optimizer(
+                        &dir.join("model.optim"),
+                        "ppo/actor_critic",
+                        &opt,
+                        &model.param_ids(),
+                    )?;
+                    match robust.as_ref() {
+                        Some(w) => w.save_state(dir),
+                        None => Ok(()),
+                    }
+                };
+                train_checkpoint::save(ck, &saved, &write)?;
+            }
+        }
     }
     let acting = model.valid();
-    let log_std = acting
-        .log_std
-        .val()
-        .into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| AlgoError::Invalid(format!("{e:?}")))?;
+    let log_std = log_std_of(&acting)?;
     Ok((
         PpoPolicy {
             actor: acting.actor,
             actor_config: actor_cfg,
             log_std,
-            obs_rms,
+            obs_rms: stepper.obs_rms,
             obs_clip: cfg.obs_clip,
             device: plain,
         },

@@ -31,16 +31,21 @@
 //! [`Mlp::forward_input_grad`], no autodiff graph). [`worst_action_pgd`] is the 50-step reference;
 //! `tests/wocar_ppo.rs` shows the search finds values at least as low on sampled states.
 use super::ppo::{PpoConfig, PpoPolicy};
+use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
-use crate::nn::{Activation, Mlp, MlpConfig, device};
+use crate::nn::{
+    Activation, Mlp, MlpConfig, device, load_mlp, load_optimizer, save_mlp, save_optimizer,
+};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 use serl_envs::Env;
+use std::path::Path;
 
 /// Wocar-PPO's settings on top of PPO's; [`WocarConfig::for_env`] gives the per-task values.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -124,6 +129,28 @@ pub fn train(
     cfg: &WocarConfig,
     on_iteration: &mut dyn FnMut(&super::ppo::PpoLogRow),
 ) -> Result<(PpoPolicy, Vec<super::ppo::PpoLogRow>)> {
+    train_maybe_checkpointed(env_id, kwargs, cfg, None, on_iteration)
+}
+
+/// [`train`] with checkpoints in `checkpoint.dir`, resumed bit-exactly when one is found there
+/// ([`super::train_checkpoint`]); its log rows are passed to `on_iteration` first.
+pub fn train_checkpointed(
+    env_id: &str,
+    kwargs: &serl_envs::Kwargs,
+    cfg: &WocarConfig,
+    checkpoint: &TrainCheckpoint,
+    on_iteration: &mut dyn FnMut(&super::ppo::PpoLogRow),
+) -> Result<(PpoPolicy, Vec<super::ppo::PpoLogRow>)> {
+    train_maybe_checkpointed(env_id, kwargs, cfg, Some(checkpoint), on_iteration)
+}
+
+fn train_maybe_checkpointed(
+    env_id: &str,
+    kwargs: &serl_envs::Kwargs,
+    cfg: &WocarConfig,
+    checkpoint: Option<&TrainCheckpoint>,
+    on_iteration: &mut dyn FnMut(&super::ppo::PpoLogRow),
+) -> Result<(PpoPolicy, Vec<super::ppo::PpoLogRow>)> {
     let bad = |what: &str| Err(AlgoError::Invalid(format!("wocar-ppo: {what}")));
     if !(cfg.eps.is_finite() && cfg.eps >= 0.0) {
         return bad("eps must be finite and ≥ 0");
@@ -141,7 +168,14 @@ pub fn train(
     if cfg.search_candidates == 0 {
         return bad("search_candidates must be ≥ 1");
     }
-    super::ppo::train_impl(env_id, kwargs, &cfg.ppo, Some(cfg), on_iteration)
+    super::ppo::train_impl(
+        env_id,
+        kwargs,
+        &cfg.ppo,
+        Some(cfg),
+        checkpoint,
+        on_iteration,
+    )
 }
 
 fn t2(v: Vec<f32>, rows: usize, cols: usize, d: &Device) -> Tensor<2> {
@@ -195,7 +229,7 @@ pub fn worst_action_search(
     ub: &Tensor<2>,
     candidates: usize,
     steps: usize,
-    rng: &mut StdRng,
+    rng: &mut impl Rng,
 ) -> (Tensor<2>, Tensor<2>) {
     let [b, ad] = lb.dims();
     let dev = lb.device();
@@ -275,7 +309,7 @@ pub fn sgld_states(
     inv_var: &Tensor<2>,
     eps: f32,
     steps: usize,
-    rng: &mut StdRng,
+    rng: &mut impl Rng,
 ) -> Tensor<2> {
     let [b, d] = s.dims();
     let dev = s.device();
@@ -310,27 +344,33 @@ pub struct WocarState {
     q: Mlp,
     q_target: Mlp,
     opt: ModuleOptimizer,
-    rng: StdRng,
+    rng: ChaCha12Rng,
     obs_dim: usize,
     act_dim: usize,
 }
 
 impl WocarState {
-    pub fn new(cfg: &WocarConfig, obs_dim: usize, act_dim: usize, rng: &mut StdRng) -> Self {
+    fn q_config(cfg: &WocarConfig, obs_dim: usize, act_dim: usize) -> MlpConfig {
         let sizes = std::iter::once(obs_dim + act_dim)
             .chain(cfg.q_hidden.iter().copied())
             .chain(std::iter::once(1))
             .collect();
-        let q = MlpConfig::new(sizes, Activation::Tanh)
-            .orthogonal(1.0)
-            .init(&device().autodiff(), rng);
+        MlpConfig::new(sizes, Activation::Tanh).orthogonal(1.0)
+    }
+
+    fn q_optimizer() -> ModuleOptimizer {
+        AdamConfig::new().with_epsilon(1e-5).init()
+    }
+
+    pub fn new(cfg: &WocarConfig, obs_dim: usize, act_dim: usize, rng: &mut impl Rng) -> Self {
+        let q = Self::q_config(cfg, obs_dim, act_dim).init_with(&device().autodiff(), rng);
         let q_target = q.valid();
         Self {
             cfg: cfg.clone(),
             q,
             q_target,
-            opt: AdamConfig::new().with_epsilon(1e-5).init(),
-            rng: StdRng::seed_from_u64(rng.random()),
+            opt: Self::q_optimizer(),
+            rng: ChaCha12Rng::seed_from_u64(rng.random()),
             obs_dim,
             act_dim,
         }
@@ -406,6 +446,70 @@ impl WocarState {
             }
         }
         total / count.max(1.0)
+    }
+
+    /// The position of its random stream (for a training checkpoint).
+    pub(crate) fn rng_state(&self) -> RngState {
+        RngState::of(&self.rng)
+    }
+
+    /// Writes Q̲, its target and Adam's state into `dir` (a training checkpoint,
+    /// [`super::train_checkpoint`]).
+    pub(crate) fn save_state(&self, dir: &Path) -> Result<()> {
+        let qc = Self::q_config(&self.cfg, self.obs_dim, self.act_dim);
+        save_mlp(&dir.join("wocar_q.mlp"), "wocar/q", &qc, &self.q.valid())?;
+        save_mlp(
+            &dir.join("wocar_q_target.mlp"),
+            "wocar/q_target",
+            &qc,
+            &self.q_target,
+        )?;
+        save_optimizer(
+            &dir.join("wocar_q.optim"),
+            "wocar/q",
+            &self.opt,
+            &self.q.param_ids(),
+        )
+    }
+
+    /// The state [`save_state`](Self::save_state) wrote.
+    pub(crate) fn load_state(
+        cfg: &WocarConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        dir: &Path,
+        rng: &RngState,
+    ) -> Result<Self> {
+        let qc = Self::q_config(cfg, obs_dim, act_dim);
+        let q = load_mlp(
+            &dir.join("wocar_q.mlp"),
+            "wocar/q",
+            &qc,
+            &device().autodiff(),
+        )?;
+        let (opt, ids) = load_optimizer(
+            &dir.join("wocar_q.optim"),
+            "wocar/q",
+            Self::q_optimizer(),
+            q.param_ids().len(),
+        )?;
+        Ok(Self {
+            cfg: cfg.clone(),
+            q: q.with_param_ids(&ids)?,
+            q_target: load_mlp(
+                &dir.join("wocar_q_target.mlp"),
+                "wocar/q_target",
+                &qc,
+                &device(),
+            )?,
+            opt,
+            rng: rng.restore().map_err(|m| AlgoError::Checkpoint {
+                path: dir.display().to_string(),
+                message: m,
+            })?,
+            obs_dim,
+            act_dim,
+        })
     }
 
     /// Q̲_targ(s, a) for every row of the rollout.

@@ -140,7 +140,10 @@ pub fn load_mlp(path: &Path, kind: &str, expected: &MlpConfig, device: &Device) 
     if floats.iter().any(|v| !v.is_finite()) {
         return Err(bad("holds non-finite weights".into()));
     }
-    let mut mlp = expected.init(device, &mut rand::SeedableRng::seed_from_u64(0));
+    let mut mlp = expected.init(
+        device,
+        &mut <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0),
+    );
     let mut at = 0;
     for (layer, [i, o]) in mlp.layers.iter_mut().zip(want) {
         let w = floats[at..at + i * o].to_vec();

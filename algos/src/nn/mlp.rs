@@ -56,6 +56,11 @@ impl MlpConfig {
     /// Builds the network on `device`, drawing the initial weights from `rng` (so that the same
     /// seed gives the same network, whatever else runs in the process).
     pub fn init(&self, device: &Device, rng: &mut StdRng) -> Mlp {
+        self.init_with(device, rng)
+    }
+    /// [`init`](Self::init) with any generator (training loops use ChaCha12 directly, whose
+    /// position can be checkpointed).
+    pub fn init_with(&self, device: &Device, rng: &mut impl Rng) -> Mlp {
         assert!(
             self.sizes.len() >= 2 && self.sizes.iter().all(|&s| s > 0),
             "an MLP needs an input and an output size, all positive"
@@ -101,7 +106,7 @@ impl MlpConfig {
 
 /// A (semi-)orthogonal `[rows, cols]` matrix times `gain` (Saxe et al. 2013, as `torch.nn.init.orthogonal_`):
 /// the Q factor of a Gaussian matrix, with signs fixed by R's diagonal so the draw is uniform.
-fn orthogonal(rows: usize, cols: usize, gain: f64, rng: &mut StdRng) -> Vec<f32> {
+fn orthogonal(rows: usize, cols: usize, gain: f64, rng: &mut impl Rng) -> Vec<f32> {
     let (big, small) = (rows.max(cols), rows.min(cols));
     let g = DMatrix::from_fn(big, small, |_, _| {
         <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng)

@@ -3,6 +3,7 @@ use crate::agent::{Progress, Report};
 use crate::error::{Result, ZooError, io};
 use serde::{Deserialize, Serialize};
 use serl_algos::backbones::ppo::{self, PpoPolicy};
+use serl_algos::backbones::train_checkpoint::{self, TrainCheckpoint};
 use serl_algos::backbones::wocar_ppo::{self, WocarConfig};
 use serl_envs::Kwargs;
 use std::io::Write;
@@ -54,7 +55,8 @@ impl PretrainConfig {
         w
     }
     /// Trains π_0, writing its training curve to `log_dir/metrics.csv` (CleanRL's columns) as it
-    /// goes; reports `pretrain/final_train_return` (the last logged episodes' mean return) and
+    /// goes and a training checkpoint to `log_dir/checkpoint/` every 10 iterations (resumed
+    /// bit-exactly when found there, removed at the end); reports `pretrain/final_train_return` (the last logged episodes' mean return) and
     /// `pretrain/env_steps_per_sec`.
     pub fn run(
         &self,
@@ -86,9 +88,11 @@ impl PretrainConfig {
             }
             progress("pretrain", r.global_step as f64 / total);
         };
+        // Checkpoints every 10 iterations: an interrupted pretraining resumes bit-exactly.
+        let ck = TrainCheckpoint::new(log_dir.join("checkpoint"));
         let (policy, _) = match self.algo.as_str() {
-            "wocar-ppo" => wocar_ppo::train(env_id, &Kwargs::new(), &w, &mut cb)?,
-            "ppo" => ppo::train(env_id, &Kwargs::new(), &w.ppo, &mut cb)?,
+            "wocar-ppo" => wocar_ppo::train_checkpointed(env_id, &Kwargs::new(), &w, &ck, &mut cb)?,
+            "ppo" => ppo::train_checkpointed(env_id, &Kwargs::new(), &w.ppo, &ck, &mut cb)?,
             other => {
                 return Err(ZooError::Config(format!(
                     "[pretrain] algo `{other}`: expected wocar-ppo or ppo"
@@ -98,6 +102,7 @@ impl PretrainConfig {
         if let Some(e) = io_err {
             return Err(io(format!("writing {}", csv_path.display()))(e));
         }
+        train_checkpoint::remove(&ck)?;
         let mut rep = Report::new();
         rep.insert("pretrain/final_train_return".into(), last);
         rep.insert("pretrain/env_steps_per_sec".into(), sps);
