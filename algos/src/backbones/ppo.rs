@@ -21,7 +21,8 @@ use super::train_checkpoint::{self, RngState, TrainCheckpoint};
 use super::wocar_ppo::{QBatch, WocarConfig, WocarState};
 use crate::error::{AlgoError, Result};
 use crate::nn::{
-    Activation, Mlp, MlpConfig, device, load_mlp, load_optimizer, save_mlp, save_optimizer,
+    Activation, Mlp, MlpConfig, device, load_mlp, load_optimizer, load_policy_dir, save_mlp,
+    save_optimizer, save_policy_dir,
 };
 use burn::grad_clipping::GradientClippingConfig;
 use burn::module::{Module, Param};
@@ -38,6 +39,7 @@ use serl_envs::{Action, Env, Kwargs};
 use std::path::Path;
 
 const LN_2PI: f32 = 1.837_877_1;
+const POLICY_FORMAT: &str = "serl-bench/ppo-policy/1";
 
 /// PPO's settings; the defaults are CleanRL's for MuJoCo.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -148,69 +150,41 @@ impl PpoPolicy {
     }
     /// Writes `actor.mlp` and `policy.json` (log-std, observation statistics) into `dir`.
     pub fn save(&self, dir: &Path) -> Result<()> {
-        let err = |e: std::io::Error| AlgoError::Checkpoint {
-            path: dir.display().to_string(),
-            message: e.to_string(),
-        };
-        std::fs::create_dir_all(dir).map_err(err)?;
-        save_mlp(
-            &dir.join("actor.mlp"),
+        save_policy_dir(
+            dir,
             "ppo/actor_mean",
+            POLICY_FORMAT,
             &self.actor_config,
             &self.actor,
-        )?;
-        let meta = serde_json::json!({
-            "format": "serl-bench/ppo-policy/1", "actor": self.actor_config, "log_std": self.log_std,
-            "obs_rms": self.obs_rms, "obs_clip": self.obs_clip,
-        });
-        std::fs::write(
-            dir.join("policy.json"),
-            serde_json::to_string_pretty(&meta).expect("json"),
+            serde_json::json!({
+                "log_std": self.log_std, "obs_rms": self.obs_rms, "obs_clip": self.obs_clip,
+            }),
         )
-        .map_err(err)
     }
     /// Reads a policy saved by [`save`](Self::save) for an env with `obs_dim` observations.
     pub fn load(dir: &Path, obs_dim: usize, act_dim: usize) -> Result<PpoPolicy> {
-        let bad = |m: String| AlgoError::Checkpoint {
-            path: dir.join("policy.json").display().to_string(),
-            message: m,
-        };
-        let text = std::fs::read_to_string(dir.join("policy.json"))
-            .map_err(|e| bad(format!("cannot read: {e}")))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
-        if v["format"] != "serl-bench/ppo-policy/1" {
-            return Err(bad(format!(
-                "format {}, expected serl-bench/ppo-policy/1",
-                v["format"]
-            )));
-        }
-        let cfg: MlpConfig =
-            serde_json::from_value(v["actor"].clone()).map_err(|e| bad(e.to_string()))?;
-        if cfg.sizes.first() != Some(&obs_dim) || cfg.sizes.last() != Some(&act_dim) {
-            return Err(bad(format!(
-                "policy for {} observations and {} actions, this env has {obs_dim} and {act_dim}",
-                cfg.sizes[0],
-                cfg.sizes.last().unwrap()
-            )));
-        }
-        let obs_rms: RunningMeanStd =
-            serde_json::from_value(v["obs_rms"].clone()).map_err(|e| bad(e.to_string()))?;
-        let log_std: Vec<f32> =
-            serde_json::from_value(v["log_std"].clone()).map_err(|e| bad(e.to_string()))?;
-        if obs_rms.mean.len() != obs_dim || log_std.len() != act_dim {
-            return Err(bad(
-                "observation statistics or log-std of the wrong size".into()
-            ));
-        }
         let device = device();
-        let actor = load_mlp(&dir.join("actor.mlp"), "ppo/actor_mean", &cfg, &device)?;
+        let p = load_policy_dir(
+            dir,
+            "ppo/actor_mean",
+            POLICY_FORMAT,
+            obs_dim,
+            act_dim,
+            &device,
+        )?;
+        let obs_rms: RunningMeanStd = p.field("obs_rms")?;
+        let log_std: Vec<f32> = p.field("log_std")?;
+        if obs_rms.mean.len() != obs_dim || obs_rms.var.len() != obs_dim || log_std.len() != act_dim
+        {
+            return Err(p.error("observation statistics or log-std of the wrong size".into()));
+        }
+        let obs_clip: f64 = p.field("obs_clip").unwrap_or(10.0);
         Ok(PpoPolicy {
-            actor,
-            actor_config: cfg,
+            actor: p.actor,
+            actor_config: p.config,
             log_std,
             obs_rms,
-            obs_clip: v["obs_clip"].as_f64().unwrap_or(10.0),
+            obs_clip,
             device,
         })
     }

@@ -16,7 +16,7 @@
 //! 256 — here by default 10 samples on the first 64 states of each batch, a quarter of the cost of
 //! one actor step; both are settings).
 use crate::error::{AlgoError, Result};
-use crate::nn::{Activation, Mlp, MlpConfig, device, load_mlp, save_mlp};
+use crate::nn::{Activation, Mlp, MlpConfig, device, load_policy_dir, save_policy_dir};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -121,71 +121,41 @@ impl Td3BcPolicy {
     }
     /// Writes `actor.mlp` and `policy.json` (state statistics, max action) into `dir`.
     pub fn save(&self, dir: &Path) -> Result<()> {
-        let err = |e: std::io::Error| AlgoError::Checkpoint {
-            path: dir.display().to_string(),
-            message: e.to_string(),
-        };
-        std::fs::create_dir_all(dir).map_err(err)?;
-        save_mlp(
-            &dir.join("actor.mlp"),
+        save_policy_dir(
+            dir,
             "td3_bc/actor",
+            POLICY_FORMAT,
             &self.actor_config,
             &self.actor,
-        )?;
-        let meta = serde_json::json!({
-            "format": POLICY_FORMAT, "actor": self.actor_config, "mean": self.mean,
-            "std": self.std, "max_action": self.max_action,
-        });
-        std::fs::write(
-            dir.join("policy.json"),
-            serde_json::to_string_pretty(&meta).expect("json"),
+            serde_json::json!({"mean": self.mean, "std": self.std, "max_action": self.max_action}),
         )
-        .map_err(err)
     }
     /// Reads a policy saved by [`save`](Self::save) for `obs_dim` observations, `act_dim` actions.
     pub fn load(dir: &Path, obs_dim: usize, act_dim: usize) -> Result<Td3BcPolicy> {
-        let file = dir.join("policy.json");
-        let bad = |m: String| AlgoError::Checkpoint {
-            path: file.display().to_string(),
-            message: m,
-        };
-        let text = std::fs::read_to_string(&file).map_err(|e| bad(format!("cannot read: {e}")))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
-        if v["format"] != POLICY_FORMAT {
-            return Err(bad(format!(
-                "format {}, expected {POLICY_FORMAT}",
-                v["format"]
-            )));
-        }
-        let cfg: MlpConfig =
-            serde_json::from_value(v["actor"].clone()).map_err(|e| bad(e.to_string()))?;
-        let mean: Vec<f32> =
-            serde_json::from_value(v["mean"].clone()).map_err(|e| bad(e.to_string()))?;
-        let std: Vec<f32> =
-            serde_json::from_value(v["std"].clone()).map_err(|e| bad(e.to_string()))?;
-        let max_action = v["max_action"]
-            .as_f64()
-            .ok_or_else(|| bad("no max_action".into()))? as f32;
-        if cfg.sizes.first() != Some(&obs_dim)
-            || cfg.sizes.last() != Some(&act_dim)
-            || mean.len() != obs_dim
-            || std.len() != obs_dim
-        {
-            return Err(bad(format!(
-                "policy for {} observations and {} actions, expected {obs_dim} and {act_dim}",
-                cfg.sizes.first().unwrap_or(&0),
-                cfg.sizes.last().unwrap_or(&0)
+        let device = device();
+        let p = load_policy_dir(
+            dir,
+            "td3_bc/actor",
+            POLICY_FORMAT,
+            obs_dim,
+            act_dim,
+            &device,
+        )?;
+        let mean: Vec<f32> = p.field("mean")?;
+        let std: Vec<f32> = p.field("std")?;
+        let max_action: f32 = p.field("max_action")?;
+        if mean.len() != obs_dim || std.len() != obs_dim {
+            return Err(p.error(format!(
+                "state statistics for {} observations, expected {obs_dim}",
+                mean.len()
             )));
         }
         if std.iter().any(|s| !(s.is_finite() && *s > 0.0)) || mean.iter().any(|m| !m.is_finite()) {
-            return Err(bad("non-finite or non-positive state statistics".into()));
+            return Err(p.error("non-finite or non-positive state statistics".into()));
         }
-        let device = device();
-        let actor = load_mlp(&dir.join("actor.mlp"), "td3_bc/actor", &cfg, &device)?;
         Ok(Td3BcPolicy {
-            actor,
-            actor_config: cfg,
+            actor: p.actor,
+            actor_config: p.config,
             mean,
             std,
             max_action,

@@ -159,3 +159,92 @@ pub fn load_mlp(path: &Path, kind: &str, expected: &MlpConfig, device: &Device) 
     }
     Ok(mlp)
 }
+
+/// A saved policy folder: `actor.mlp` and `policy.json` — a format tag, the actor's config and
+/// the policy's own fields (log-std, statistics, …). Writes both into `dir`.
+pub fn save_policy_dir(
+    dir: &Path,
+    kind: &str,
+    format: &str,
+    config: &MlpConfig,
+    actor: &Mlp,
+    fields: serde_json::Value,
+) -> Result<()> {
+    let err = |e: std::io::Error| AlgoError::Checkpoint {
+        path: dir.display().to_string(),
+        message: e.to_string(),
+    };
+    std::fs::create_dir_all(dir).map_err(err)?;
+    save_mlp(&dir.join("actor.mlp"), kind, config, actor)?;
+    let mut meta = serde_json::json!({"format": format, "actor": config});
+    if let (Some(m), serde_json::Value::Object(f)) = (meta.as_object_mut(), fields) {
+        m.extend(f);
+    }
+    std::fs::write(
+        dir.join("policy.json"),
+        serde_json::to_string_pretty(&meta).expect("json"),
+    )
+    .map_err(err)
+}
+
+/// A policy folder read by [`load_policy_dir`]: its actor and `policy.json`.
+pub struct PolicyDir {
+    pub actor: Mlp,
+    pub config: MlpConfig,
+    meta: serde_json::Value,
+    file: std::path::PathBuf,
+}
+
+impl PolicyDir {
+    /// A field of `policy.json`.
+    pub fn field<T: serde::de::DeserializeOwned>(&self, key: &str) -> Result<T> {
+        serde_json::from_value(self.meta[key].clone())
+            .map_err(|e| self.error(format!("field `{key}`: {e}")))
+    }
+    /// An error naming `policy.json`.
+    pub fn error(&self, message: String) -> AlgoError {
+        AlgoError::Checkpoint {
+            path: self.file.display().to_string(),
+            message,
+        }
+    }
+}
+
+/// Reads a folder written by [`save_policy_dir`], checking the format tag and that the actor maps
+/// `obs_dim` observations to `act_dim` actions.
+pub fn load_policy_dir(
+    dir: &Path,
+    kind: &str,
+    format: &str,
+    obs_dim: usize,
+    act_dim: usize,
+    device: &Device,
+) -> Result<PolicyDir> {
+    let file = dir.join("policy.json");
+    let bad = |m: String| AlgoError::Checkpoint {
+        path: file.display().to_string(),
+        message: m,
+    };
+    let text = std::fs::read_to_string(&file).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let meta: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
+    if meta["format"] != format {
+        return Err(bad(format!("format {}, expected {format}", meta["format"])));
+    }
+    let config: MlpConfig =
+        serde_json::from_value(meta["actor"].clone()).map_err(|e| bad(e.to_string()))?;
+    if config.sizes.first() != Some(&obs_dim) || config.sizes.last() != Some(&act_dim) {
+        return Err(bad(format!(
+            "policy for {} observations and {} actions, this env has {obs_dim} and {act_dim}",
+            config.sizes.first().unwrap_or(&0),
+            config.sizes.last().unwrap_or(&0)
+        )));
+    }
+    let actor = load_mlp(&dir.join("actor.mlp"), kind, &config, device)?;
+    Ok(PolicyDir {
+        actor,
+        config,
+        meta,
+        file,
+    })
+}

@@ -11,7 +11,7 @@ pub mod ibp;
 pub mod mlp;
 pub mod optim_state;
 
-pub use checkpoint::{load_mlp, save_mlp};
+pub use checkpoint::{PolicyDir, load_mlp, load_policy_dir, save_mlp, save_policy_dir};
 pub use ibp::{Bounds, ibp_bounds};
 pub use mlp::{Activation, Init, Mlp, MlpConfig};
 pub use optim_state::{load_optimizer, save_optimizer};
