@@ -69,6 +69,18 @@ fn the_quick_protocol_runs_resumes_and_refuses_mismatches() {
     ] {
         assert!(a.join(f).is_file(), "missing {f}");
     }
+    let csv = std::fs::read_to_string(a.join("stages.csv")).unwrap();
+    let width = |l: &str| l.split(',').count();
+    let header = csv.lines().next().unwrap();
+    assert_eq!(
+        csv.lines().count(),
+        7,
+        "header, π_0 and five stages:\n{csv}"
+    );
+    assert!(
+        csv.lines().all(|l| width(l) == width(header)),
+        "rows and header of stages.csv differ in width:\n{csv}"
+    );
     let j = stage_returns(&a);
     assert_eq!(j.len(), 6, "J_0 and five stages: {j:?}");
     assert!(j.iter().all(|x| x.is_finite()));

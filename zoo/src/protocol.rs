@@ -265,8 +265,9 @@ pub fn run(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<RunRe
         &spec.out.join("results.json"),
         &serde_json::to_string_pretty(&results).expect("json"),
     )?;
-    let mut csv =
-        String::from("seed,stage,J,ratio,kappa,recon_return,offline_return,data_return,wall_s\n");
+    let mut csv = String::from(
+        "seed,stage,J,ratio,kappa,recon_return,offline_return,data_return,act_ms_per_1000,wall_s\n",
+    );
     for s in &results.seeds {
         if let Some(p) = &s.pi0 {
             csv += &format!("{},0,{},1,,,,,,{}\n", s.seed, p.j0, p.wall_s);
