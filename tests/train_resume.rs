@@ -182,8 +182,19 @@ fn checkpoints_of_another_run_or_damaged_ones_are_refused() {
     assert!(
         wocar_ppo::train_checkpointed("Hopper-v5", &Kwargs::new(), &w, &ck, &mut |_| {}).is_err()
     );
-    // A damaged action record.
+    // An action record changed by one value: the replay does not rebuild the checkpoint's env.
     let actions = ck.dir.join("actions.f32");
+    let original = std::fs::read(&actions).unwrap();
+    let mut changed = original.clone();
+    changed[..4].copy_from_slice(&0.123f32.to_le_bytes());
+    std::fs::write(&actions, &changed).unwrap();
+    let e = ppo::train_checkpointed("Hopper-v5", &Kwargs::new(), &cfg, &ck, &mut |_| {})
+        .err()
+        .expect("a replay that differs must be refused")
+        .to_string();
+    assert!(e.contains("did not rebuild"), "{e}");
+    std::fs::write(&actions, &original).unwrap();
+    // A damaged action record.
     let len = std::fs::metadata(&actions).unwrap().len();
     let f = std::fs::OpenOptions::new()
         .write(true)

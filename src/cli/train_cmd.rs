@@ -103,15 +103,28 @@ pub fn train(a: &TrainArgs) -> Result<()> {
             ck.dir.display()
         );
     }
+    let config = if robust {
+        serde_json::json!({"algo": a.algo, "env": spec.id, "env_kwargs": a.env.set, "wocar": wocar})
+    } else {
+        serde_json::json!({"algo": a.algo, "env": spec.id, "env_kwargs": a.env.set, "ppo": cfg})
+    };
+    // A checkpoint of another run is refused before anything in the folder is overwritten.
+    let config_path = a.out.join("config.json");
+    if resumed
+        && let Ok(text) = std::fs::read_to_string(&config_path)
+        && serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .as_ref()
+            != Some(&config)
+    {
+        bail!(
+            "{} holds the checkpoint of another run (its config.json differs from this command's \
+             settings); use another --out, or delete the folder to start again",
+            a.out.display()
+        );
+    }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    std::fs::write(
-        a.out.join("config.json"),
-        serde_json::to_string_pretty(&if robust {
-            serde_json::json!({"algo": a.algo, "env": spec.id, "env_kwargs": a.env.set, "wocar": wocar})
-        } else {
-            serde_json::json!({"algo": a.algo, "env": spec.id, "env_kwargs": a.env.set, "ppo": cfg})
-        })?,
-    )?;
+    std::fs::write(&config_path, serde_json::to_string_pretty(&config)?)?;
     let mut csv = std::io::BufWriter::new(std::fs::File::create(a.out.join("metrics.csv"))?);
     writeln!(csv, "{}", PpoLogRow::COLUMNS.join(","))?;
     let bar = ProgressBar::new(a.steps as u64);

@@ -335,6 +335,8 @@ fn run_seed(
         });
         let t0 = std::time::Instant::now();
         let (report, from_cache) = if cache_dir.join("done").is_file() {
+            // A pretraining of this seed cut short before another run filled the cache.
+            let _ = std::fs::remove_dir_all(dir.join("pi0-train"));
             agent.load_pretrained(&cache_dir, &spec.env)?;
             ui(Event::Message(format!(
                 "seed {seed}: π_0 from the cache {}",

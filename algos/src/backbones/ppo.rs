@@ -425,13 +425,14 @@ pub(crate) fn train_impl(
     on_iteration: &mut dyn FnMut(&PpoLogRow),
 ) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
     if cfg.num_steps == 0
+        || cfg.update_epochs == 0
         || cfg.num_minibatches == 0
         || !cfg.num_steps.is_multiple_of(cfg.num_minibatches)
         || cfg.total_steps < cfg.num_steps
     {
         return Err(AlgoError::Invalid(format!(
-            "num_steps ({}) must be a positive multiple of num_minibatches ({}) and at most total_steps ({})",
-            cfg.num_steps, cfg.num_minibatches, cfg.total_steps
+            "num_steps ({}) must be a positive multiple of num_minibatches ({}) and at most total_steps ({}); update_epochs ({}) ≥ 1",
+            cfg.num_steps, cfg.num_minibatches, cfg.total_steps, cfg.update_epochs
         )));
     }
     if checkpoint.is_some_and(|c| c.every == 0) {
@@ -480,10 +481,12 @@ pub(crate) fn train_impl(
             path: dir.display().to_string(),
             message: m,
         };
+        let saved_log = saved.log();
         if saved.iteration > iterations
             || saved.global_step != saved.iteration * t_n
-            || saved.log.len() != saved.iteration
-            || saved.log_std.len() != act_dim
+            || saved.log_len() != saved.iteration
+            || saved.log_std().len() != act_dim
+            || saved_log.is_none()
         {
             return Err(bad("inconsistent training checkpoint".into()));
         }
@@ -499,10 +502,7 @@ pub(crate) fn train_impl(
             &critic_cfg,
             &train_dev,
         )?;
-        let log_std = Tensor::from_data(
-            TensorData::new(saved.log_std.clone(), [act_dim]),
-            &train_dev,
-        );
+        let log_std = Tensor::from_data(TensorData::new(saved.log_std(), [act_dim]), &train_dev);
         let loaded = ActorCritic {
             actor,
             critic,
@@ -528,8 +528,16 @@ pub(crate) fn train_impl(
         for a in actions.chunks_exact(act_dim) {
             stepper.step(a.to_vec())?;
         }
+        if !saved.replay_matches(&stepper.obs_rms) {
+            return Err(bad(
+                "replaying the recorded actions did not rebuild the environment the checkpoint \
+                 saw (made by another build, or a damaged actions.f32); delete the folder to \
+                 start again"
+                    .into(),
+            ));
+        }
         (global_step, first_it) = (saved.global_step, saved.iteration);
-        log = saved.log;
+        log = saved_log.expect("checked");
         for row in &log {
             on_iteration(row);
         }
@@ -729,16 +737,16 @@ pub(crate) fn train_impl(
         if let Some(ck) = checkpoint {
             train_checkpoint::append_actions(ck, &act_b)?;
             if (it + 1) % ck.every == 0 && it + 1 < iterations {
-                let saved = train_checkpoint::Saved {
-                    format: train_checkpoint::FORMAT.into(),
-                    fingerprint: fingerprint.clone(),
-                    iteration: it + 1,
+                let saved = train_checkpoint::Saved::new(
+                    fingerprint.clone(),
+                    it + 1,
                     global_step,
-                    rng: RngState::of(&rng),
-                    wocar_rng: robust.as_ref().map(|w| w.rng_state()),
-                    log_std: log_std_of(&model.valid())?,
-                    log: log.clone(),
-                };
+                    RngState::of(&rng),
+                    robust.as_ref().map(|w| w.rng_state()),
+                    &log_std_of(&model.valid())?,
+                    &log,
+                    &stepper.obs_rms,
+                );
                 let write = |dir: &Path| -> Result<()> {
                     let acting = model.valid();
                     save_mlp(

@@ -24,6 +24,7 @@ use crate::error::{AlgoError, Result};
 use burn::module::{Param, ParamId};
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
+use serl_envs::wrappers::RunningMeanStd;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -69,7 +70,10 @@ impl RngState {
     }
     pub fn restore(&self) -> std::result::Result<ChaCha12Rng, String> {
         use rand::SeedableRng;
-        let bytes: Vec<u8> = (0..self.seed.len() / 2)
+        if self.seed.len() != 64 {
+            return Err("bad random seed length".into());
+        }
+        let bytes: Vec<u8> = (0..32)
             .map(|i| u8::from_str_radix(self.seed.get(2 * i..2 * i + 2).unwrap_or("zz"), 16))
             .collect::<std::result::Result<_, _>>()
             .map_err(|_| "bad random seed".to_string())?;
@@ -87,7 +91,8 @@ impl RngState {
     }
 }
 
-/// `state.json`.
+/// `state.json`. Floats are stored as their bits (JSON has no NaN or ∞, and a diverged run must
+/// still be resumable to be inspected).
 #[derive(Serialize, Deserialize)]
 pub(crate) struct Saved {
     pub format: String,
@@ -97,8 +102,106 @@ pub(crate) struct Saved {
     pub global_step: usize,
     pub rng: RngState,
     pub wocar_rng: Option<RngState>,
-    pub log_std: Vec<f32>,
-    pub log: Vec<PpoLogRow>,
+    log_std: Vec<u32>,
+    log: Vec<Vec<Option<u64>>>,
+    /// The observation statistics (mean, var, count) after `global_step` steps: checked after the
+    /// replay, so that a replay that does not rebuild the env (another build's physics, a
+    /// damaged action file) is an error, not a silently different run.
+    obs_rms: Vec<u64>,
+}
+
+impl Saved {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        fingerprint: serde_json::Value,
+        iteration: usize,
+        global_step: usize,
+        rng: RngState,
+        wocar_rng: Option<RngState>,
+        log_std: &[f32],
+        log: &[PpoLogRow],
+        obs_rms: &RunningMeanStd,
+    ) -> Self {
+        Self {
+            format: FORMAT.into(),
+            fingerprint,
+            iteration,
+            global_step,
+            rng,
+            wocar_rng,
+            log_std: log_std.iter().map(|v| v.to_bits()).collect(),
+            log: log.iter().map(row_bits).collect(),
+            obs_rms: rms_bits(obs_rms),
+        }
+    }
+    pub fn log_std(&self) -> Vec<f32> {
+        self.log_std.iter().map(|b| f32::from_bits(*b)).collect()
+    }
+    pub fn log(&self) -> Option<Vec<PpoLogRow>> {
+        self.log.iter().map(|r| row_from_bits(r)).collect()
+    }
+    pub fn log_len(&self) -> usize {
+        self.log.len()
+    }
+    /// Whether `rms` (after the replay) is the state the checkpoint saw.
+    pub fn replay_matches(&self, rms: &RunningMeanStd) -> bool {
+        self.obs_rms == rms_bits(rms)
+    }
+}
+
+fn rms_bits(r: &RunningMeanStd) -> Vec<u64> {
+    r.mean
+        .iter()
+        .chain(&r.var)
+        .chain(std::iter::once(&r.count))
+        .map(|v| v.to_bits())
+        .collect()
+}
+
+fn row_bits(r: &PpoLogRow) -> Vec<Option<u64>> {
+    let f = |x: f64| Some(x.to_bits());
+    let g = |x: f32| Some(f64::from(x).to_bits());
+    let o = |x: Option<f32>| x.map(|v| f64::from(v).to_bits());
+    vec![
+        Some(r.global_step as u64),
+        r.episodic_return.map(f64::to_bits),
+        r.episodic_length.map(f64::to_bits),
+        f(r.learning_rate),
+        f(r.sps),
+        g(r.value_loss),
+        g(r.policy_loss),
+        g(r.entropy),
+        g(r.approx_kl),
+        g(r.clipfrac),
+        o(r.worst_q_loss),
+        o(r.robust_reg),
+        o(r.eps),
+        o(r.kappa_wst),
+    ]
+}
+
+fn row_from_bits(v: &[Option<u64>]) -> Option<PpoLogRow> {
+    if v.len() != 14 {
+        return None;
+    }
+    let f = |i: usize| v[i].map(f64::from_bits);
+    let g = |i: usize| v[i].map(|b| f64::from_bits(b) as f32);
+    Some(PpoLogRow {
+        global_step: v[0]? as usize,
+        episodic_return: f(1),
+        episodic_length: f(2),
+        learning_rate: f(3)?,
+        sps: f(4)?,
+        value_loss: g(5)?,
+        policy_loss: g(6)?,
+        entropy: g(7)?,
+        approx_kl: g(8)?,
+        clipfrac: g(9)?,
+        worst_q_loss: g(10),
+        robust_reg: g(11),
+        eps: g(12),
+        kappa_wst: g(13),
+    })
 }
 
 fn ck_err(path: &Path, message: impl Into<String>) -> AlgoError {
@@ -134,7 +237,11 @@ pub(crate) fn save(
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
     write_files(&tmp)?;
     let json = serde_json::to_vec(saved).expect("checkpoint state serialises");
-    std::fs::write(tmp.join("state.json"), json).map_err(io(&tmp))?;
+    {
+        let mut f = std::fs::File::create(tmp.join("state.json")).map_err(io(&tmp))?;
+        f.write_all(&json).map_err(io(&tmp))?;
+        f.sync_all().map_err(io(&tmp))?;
+    }
     let (cur, old) = (ck.dir.join("state"), ck.dir.join("state.old"));
     if cur.exists() {
         if old.exists() {
@@ -236,10 +343,20 @@ pub(crate) fn read_actions(ck: &TrainCheckpoint, n: usize) -> Result<Vec<f32>> {
     Ok(v)
 }
 
-/// Removes the checkpoint (after the run has finished and saved its results).
+/// Removes the checkpoint (after the run has finished and saved its results). Renamed aside
+/// first, so that a kill during the deletion never leaves a half-deleted checkpoint that a rerun
+/// would try to resume.
 pub fn remove(ck: &TrainCheckpoint) -> Result<()> {
     if ck.dir.exists() {
-        std::fs::remove_dir_all(&ck.dir).map_err(|e| ck_err(&ck.dir, e.to_string()))?;
+        let name = ck
+            .dir
+            .file_name()
+            .map_or_else(|| "checkpoint".into(), |n| n.to_string_lossy().into_owned());
+        let aside = ck
+            .dir
+            .with_file_name(format!(".{name}.removing-{}", std::process::id()));
+        std::fs::rename(&ck.dir, &aside).map_err(|e| ck_err(&ck.dir, e.to_string()))?;
+        std::fs::remove_dir_all(&aside).map_err(|e| ck_err(&aside, e.to_string()))?;
     }
     Ok(())
 }
@@ -269,5 +386,60 @@ impl ActorCritic {
             critic: self.critic.with_param_ids(&ids[na..na + nc])?,
             log_std: Param::initialized(ParamId::from(ids[na + nc]), log_std),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_rows_with_non_finite_values_round_trip() {
+        let row = PpoLogRow {
+            global_step: 4096,
+            episodic_return: Some(f64::NAN),
+            episodic_length: None,
+            learning_rate: 3e-4,
+            sps: f64::INFINITY,
+            value_loss: f32::NAN,
+            policy_loss: -0.25,
+            entropy: f32::NEG_INFINITY,
+            approx_kl: 1e-3,
+            clipfrac: 0.1,
+            worst_q_loss: Some(f32::NAN),
+            robust_reg: None,
+            eps: Some(0.075),
+            kappa_wst: Some(0.1),
+        };
+        let json = serde_json::to_string(&row_bits(&row)).unwrap();
+        let back =
+            row_from_bits(&serde_json::from_str::<Vec<Option<u64>>>(&json).unwrap()).unwrap();
+        assert_eq!(format!("{row:?}"), format!("{back:?}"));
+        assert!(row_from_bits(&[Some(1)]).is_none());
+    }
+
+    #[test]
+    fn random_streams_resume_where_they_stopped() {
+        use rand::{Rng, SeedableRng};
+        let mut a = ChaCha12Rng::seed_from_u64(9);
+        let _: Vec<u32> = (0..37).map(|_| a.random()).collect();
+        let saved = serde_json::to_string(&RngState::of(&a)).unwrap();
+        let mut b = serde_json::from_str::<RngState>(&saved)
+            .unwrap()
+            .restore()
+            .unwrap();
+        let x: Vec<u64> = (0..50).map(|_| a.random()).collect();
+        let y: Vec<u64> = (0..50).map(|_| b.random()).collect();
+        assert_eq!(x, y);
+        // The same stream as rand's StdRng for the same seed.
+        let mut s = rand::rngs::StdRng::seed_from_u64(9);
+        let mut c = ChaCha12Rng::seed_from_u64(9);
+        assert_eq!(s.random::<u64>(), c.random::<u64>());
+        let bad = RngState {
+            seed: "ab".into(),
+            stream: 0,
+            word_pos: "0".into(),
+        };
+        assert!(bad.restore().is_err());
     }
 }

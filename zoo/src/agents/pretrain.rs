@@ -3,7 +3,7 @@ use crate::agent::{Progress, Report};
 use crate::error::{Result, ZooError, io};
 use serde::{Deserialize, Serialize};
 use serl_algos::backbones::ppo::{self, PpoPolicy};
-use serl_algos::backbones::train_checkpoint::{self, TrainCheckpoint};
+use serl_algos::backbones::train_checkpoint::TrainCheckpoint;
 use serl_algos::backbones::wocar_ppo::{self, WocarConfig};
 use serl_envs::Kwargs;
 use std::io::Write;
@@ -56,7 +56,7 @@ impl PretrainConfig {
     }
     /// Trains π_0, writing its training curve to `log_dir/metrics.csv` (CleanRL's columns) as it
     /// goes and a training checkpoint to `log_dir/checkpoint/` every 10 iterations (resumed
-    /// bit-exactly when found there, removed at the end); reports `pretrain/final_train_return` (the last logged episodes' mean return) and
+    /// bit-exactly when found there; the protocol removes `log_dir` once π_0 is cached); reports `pretrain/final_train_return` (the last logged episodes' mean return) and
     /// `pretrain/env_steps_per_sec`.
     pub fn run(
         &self,
@@ -102,7 +102,6 @@ impl PretrainConfig {
         if let Some(e) = io_err {
             return Err(io(format!("writing {}", csv_path.display()))(e));
         }
-        train_checkpoint::remove(&ck)?;
         let mut rep = Report::new();
         rep.insert("pretrain/final_train_return".into(), last);
         rep.insert("pretrain/env_steps_per_sec".into(), sps);
