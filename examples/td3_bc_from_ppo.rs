@@ -45,11 +45,16 @@ fn main() -> anyhow::Result<()> {
         let mut total = 0.0;
         loop {
             let v = o.as_vector().expect("vector obs").to_vec();
-            let a = ppo.act(&v, true, &mut rng);
+            // Executed and stored as `ClipAction` would pass it.
+            let a: Vec<f32> = ppo
+                .act(&v, true, &mut rng)
+                .into_iter()
+                .map(|x| x.clamp(-1.0, 1.0))
+                .collect();
             let s = env.step(&Action::Continuous(a.clone()))?;
             total += s.reward;
             data.obs.extend(v.iter().map(|x| *x as f32));
-            data.actions.extend(a.iter().map(|x| x.clamp(-1.0, 1.0)));
+            data.actions.extend(a.iter().copied());
             data.rewards.push(s.reward as f32);
             data.next_obs.extend(
                 s.obs

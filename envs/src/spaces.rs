@@ -57,6 +57,16 @@ impl BoxSpace {
     pub fn is_empty(&self) -> bool {
         self.low.is_empty()
     }
+    /// Clips an f32 action into `[low, high]` in place, element by element, as
+    /// `gymnasium.wrappers.ClipAction` (`np.clip`) does; NaN stays NaN (the env rejects it). Extra
+    /// or missing elements are left alone (the env reports the wrong size).
+    pub fn clip_f32(&self, a: &mut [f32]) {
+        for (x, (l, h)) in a.iter_mut().zip(self.low.iter().zip(&self.high)) {
+            if !x.is_nan() {
+                *x = x.clamp(*l as f32, *h as f32);
+            }
+        }
+    }
     /// True when `x` has the right length and every element lies in `[low, high]`.
     pub fn contains(&self, x: &[f64]) -> bool {
         x.len() == self.len()

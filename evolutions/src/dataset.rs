@@ -83,7 +83,9 @@ impl Dataset {
     }
 
     /// Collects `trajectories` episodes with `policy` acting on s_n, with the overlap period on.
-    /// The env is reset with `seed`, `seed + 1`, … for the successive episodes.
+    /// The env is reset with `seed`, `seed + 1`, … for the successive episodes. Continuous actions
+    /// are clipped to the action space before the step (`ClipAction`, as the policies were trained
+    /// under) and stored as executed.
     pub fn collect(
         env: &mut StagedEnv,
         trajectories: usize,
@@ -115,7 +117,10 @@ impl Dataset {
             let (mut s, mut s1) = pair(env);
             let (mut ret, mut len) = (0.0, 0u64);
             loop {
-                let a = policy(&s);
+                let mut a = policy(&s);
+                if let (Action::Continuous(v), Some(b)) = (&mut a, env.action_space().as_box()) {
+                    b.clip_f32(v);
+                }
                 let step = env.step(&a)?;
                 let (ns, ns1) = pair(env);
                 let data = d.get_or_insert_with(|| Dataset {

@@ -184,9 +184,13 @@ fn evaluate_timed(
                 ZooError::Config("the vector protocol got image observations".into())
             })?;
             let t = std::time::Instant::now();
-            let a = act(v)?;
+            let mut a = act(v)?;
             acting += t.elapsed();
             calls += 1;
+            // Executed as `ClipAction` would (see `serl_algos::backbones::evaluate_with`).
+            if let Some(b) = env.action_space().as_box() {
+                b.clip_f32(&mut a);
+            }
             let s = env.step(&Action::Continuous(a))?;
             total += s.reward;
             if s.done() {

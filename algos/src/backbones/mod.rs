@@ -13,7 +13,10 @@ use crate::error::{AlgoError, Result};
 use serl_envs::{Action, Env};
 
 /// Undiscounted returns of `episodes` episodes (reset seeds `seed`, `seed + 1`, …) with actions
-/// from `act` on the raw vector observation.
+/// from `act` on the raw vector observation, clipped to the action space before the step — the
+/// `ClipAction` wrapper CleanRL trains and evaluates PPO under (a Gaussian policy's mean may leave
+/// the box; MuJoCo clamps the control anyway, but the env's control cost is computed on the action
+/// it is given, so an unclipped mean would be charged for force it never applies).
 pub fn evaluate_with(
     env: &mut dyn Env,
     episodes: usize,
@@ -28,7 +31,11 @@ pub fn evaluate_with(
             let v = obs.as_vector().ok_or_else(|| {
                 AlgoError::Invalid("this algorithm needs vector observations".into())
             })?;
-            let s = env.step(&Action::Continuous(act(v)))?;
+            let mut a = act(v);
+            if let Some(b) = env.action_space().as_box() {
+                b.clip_f32(&mut a);
+            }
+            let s = env.step(&Action::Continuous(a))?;
             total += s.reward;
             if s.done() {
                 break;

@@ -235,7 +235,12 @@ impl LapsePolicy {
         for i in (0..=top).rev() {
             if w[i] > 0.0 {
                 let a = if i == 0 {
-                    self.pi0.mean(&s)
+                    // π_0's action as executed (`ClipAction`): the blend mixes what each member
+                    // would do in the env, and stays inside the action box.
+                    let mut m = self.pi0.mean(&s);
+                    m.iter_mut()
+                        .for_each(|x| *x = x.clamp(-self.max_action, self.max_action));
+                    m
                 } else {
                     self.stages[i - 1]
                         .offline

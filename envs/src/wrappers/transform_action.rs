@@ -28,17 +28,8 @@ impl<E: Env> Env for ClipAction<E> {
         match (action, self.env.action_space()) {
             (Action::Continuous(a), Space::Box(b)) if a.len() == b.len() => {
                 self.buf.clear();
-                self.buf.extend(
-                    a.iter()
-                        .zip(b.low.iter().zip(&b.high))
-                        .map(|(&x, (&l, &h))| {
-                            if x.is_nan() {
-                                x
-                            } else {
-                                x.clamp(l as f32, h as f32)
-                            }
-                        }),
-                );
+                self.buf.extend_from_slice(a);
+                b.clip_f32(&mut self.buf);
                 let clipped = Action::Continuous(std::mem::take(&mut self.buf));
                 let out = self.env.step(&clipped);
                 if let Action::Continuous(v) = clipped {
