@@ -1,7 +1,7 @@
 //! Actions are executed as CleanRL's `ClipAction` wrapper executes them: evaluation and data
 //! collection clip a policy's action to the action box before the step (a Gaussian policy's mean
 //! may leave it; MuJoCo clamps the control, but Gymnasium's control cost is computed on the action
-//! it is given), and D_n stores the action as executed.
+//! it is given); D_n stores the behaviour policy's output, as the Lapse authors' code does.
 use serl_algos::backbones::evaluate_with;
 use serl_envs::{Action, Env, make};
 use serl_evolutions::{Dataset, Schedule, StagedEnv};
@@ -25,7 +25,7 @@ fn evaluation_charges_the_control_cost_of_the_clipped_action() {
 }
 
 #[test]
-fn datasets_store_the_executed_action() {
+fn datasets_execute_clipped_and_store_the_policy_output() {
     let env = make("Hopper-v5").unwrap();
     let chain = Schedule::named("paper", env.as_ref())
         .unwrap()
@@ -38,6 +38,18 @@ fn datasets_store_the_executed_action() {
     .unwrap();
     assert!(!d.actions.is_empty());
     for a in d.actions.chunks(3) {
-        assert_eq!(a, [1.0, -1.0, 0.5]);
+        assert_eq!(a, [2.5, -4.0, 0.5]);
     }
+    // Executed clipped: the same returns as the box's edge.
+    let env = make("Hopper-v5").unwrap();
+    let chain = Schedule::named("paper", env.as_ref())
+        .unwrap()
+        .build(env.as_ref(), 2)
+        .unwrap();
+    let mut staged = StagedEnv::new(env, chain, 0, 2).unwrap();
+    let e = Dataset::collect(&mut staged, 2, 5, &mut |_| {
+        Action::Continuous(vec![1.0, -1.0, 0.5])
+    })
+    .unwrap();
+    assert_eq!(d.episode_returns, e.episode_returns);
 }

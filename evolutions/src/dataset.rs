@@ -84,8 +84,9 @@ impl Dataset {
 
     /// Collects `trajectories` episodes with `policy` acting on s_n, with the overlap period on.
     /// The env is reset with `seed`, `seed + 1`, … for the successive episodes. Continuous actions
-    /// are clipped to the action space before the step (`ClipAction`, as the policies were trained
-    /// under) and stored as executed.
+    /// are executed clipped to the action space (`ClipAction`, as the policies were trained under)
+    /// and stored as the policy gave them (the behaviour policy's output, as the authors' code
+    /// stores it; a Gaussian policy's mean may lie outside the box).
     pub fn collect(
         env: &mut StagedEnv,
         trajectories: usize,
@@ -117,11 +118,15 @@ impl Dataset {
             let (mut s, mut s1) = pair(env);
             let (mut ret, mut len) = (0.0, 0u64);
             loop {
-                let mut a = policy(&s);
-                if let (Action::Continuous(v), Some(b)) = (&mut a, env.action_space().as_box()) {
-                    b.clip_f32(v);
-                }
-                let step = env.step(&a)?;
+                let a = policy(&s);
+                let step = match (&a, env.action_space().as_box()) {
+                    (Action::Continuous(v), Some(b)) => {
+                        let mut c = v.clone();
+                        b.clip_f32(&mut c);
+                        env.step(&Action::Continuous(c))?
+                    }
+                    _ => env.step(&a)?,
+                };
                 let (ns, ns1) = pair(env);
                 let data = d.get_or_insert_with(|| Dataset {
                     meta: meta.clone(),

@@ -234,13 +234,10 @@ impl LapsePolicy {
         let mut s = obs.to_vec();
         for i in (0..=top).rev() {
             if w[i] > 0.0 {
+                // π_0's member is its raw mean, as in the authors' code: the blend mixes the
+                // members' outputs and the env boundary clips the result (`ClipAction`).
                 let a = if i == 0 {
-                    // π_0's action as executed (`ClipAction`): the blend mixes what each member
-                    // would do in the env, and stays inside the action box.
-                    let mut m = self.pi0.mean(&s);
-                    m.iter_mut()
-                        .for_each(|x| *x = x.clamp(-self.max_action, self.max_action));
-                    m
+                    self.pi0.mean(&s)
                 } else {
                     self.stages[i - 1]
                         .offline
