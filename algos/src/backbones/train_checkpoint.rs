@@ -17,8 +17,9 @@
 //! normaliser and the observation statistics — is not serialised: `dir/actions.f32` holds every
 //! action taken (little-endian f32, appended after each iteration), and a resume replays them from
 //! the seeded reset, which rebuilds all of it exactly (MuJoCo is deterministic for the same
-//! actions). Replaying 1M Hopper steps costs ≈ 20 s of physics against the minutes of training
-//! it saves.
+//! actions). Replay runs at env speed — Hopper ≈ 20k steps/s, HalfCheetah ≈ 46k (docs/performance.md)
+//! — so resuming near the end of a 1M-step run costs well under a minute against the minutes of
+//! training it saves.
 use super::ppo::{ActorCritic, PpoLogRow};
 use crate::error::{AlgoError, Result};
 use burn::module::{Param, ParamId};
