@@ -24,14 +24,18 @@ fn evaluation_charges_the_control_cost_of_the_clipped_action() {
     assert!((b.reward - a.reward - 0.1 * 8.0 * ad as f64).abs() < 1e-4);
 }
 
-#[test]
-fn datasets_execute_clipped_and_store_the_policy_output() {
+fn staged_hopper() -> StagedEnv {
     let env = make("Hopper-v5").unwrap();
     let chain = Schedule::named("paper", env.as_ref())
         .unwrap()
         .build(env.as_ref(), 2)
         .unwrap();
-    let mut staged = StagedEnv::new(env, chain, 0, 2).unwrap();
+    StagedEnv::new(env, chain, 0, 2).unwrap()
+}
+
+#[test]
+fn datasets_execute_clipped_and_store_the_policy_output() {
+    let mut staged = staged_hopper();
     let d = Dataset::collect(&mut staged, 2, 5, &mut |_| {
         Action::Continuous(vec![2.5, -4.0, 0.5])
     })
@@ -41,12 +45,7 @@ fn datasets_execute_clipped_and_store_the_policy_output() {
         assert_eq!(a, [2.5, -4.0, 0.5]);
     }
     // Executed clipped: the same returns as the box's edge.
-    let env = make("Hopper-v5").unwrap();
-    let chain = Schedule::named("paper", env.as_ref())
-        .unwrap()
-        .build(env.as_ref(), 2)
-        .unwrap();
-    let mut staged = StagedEnv::new(env, chain, 0, 2).unwrap();
+    let mut staged = staged_hopper();
     let e = Dataset::collect(&mut staged, 2, 5, &mut |_| {
         Action::Continuous(vec![1.0, -1.0, 0.5])
     })
