@@ -40,6 +40,10 @@ use std::path::Path;
 
 const LN_2PI: f32 = 1.837_877_1;
 const POLICY_FORMAT: &str = "serl-bench/ppo-policy/1";
+/// What the checkpoint files hold (checked on load).
+const ACTOR_KIND: &str = "ppo/actor_mean";
+const CRITIC_KIND: &str = "ppo/critic";
+const MODEL_KIND: &str = "ppo/actor_critic";
 
 /// PPO's settings; the defaults are CleanRL's for MuJoCo.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -152,7 +156,7 @@ impl PpoPolicy {
     pub fn save(&self, dir: &Path) -> Result<()> {
         save_policy_dir(
             dir,
-            "ppo/actor_mean",
+            ACTOR_KIND,
             POLICY_FORMAT,
             &self.actor_config,
             &self.actor,
@@ -164,14 +168,7 @@ impl PpoPolicy {
     /// Reads a policy saved by [`save`](Self::save) for an env with `obs_dim` observations.
     pub fn load(dir: &Path, obs_dim: usize, act_dim: usize) -> Result<PpoPolicy> {
         let device = device();
-        let p = load_policy_dir(
-            dir,
-            "ppo/actor_mean",
-            POLICY_FORMAT,
-            obs_dim,
-            act_dim,
-            &device,
-        )?;
+        let p = load_policy_dir(dir, ACTOR_KIND, POLICY_FORMAT, obs_dim, act_dim, &device)?;
         let obs_rms: RunningMeanStd = p.field("obs_rms")?;
         let log_std: Vec<f32> = p.field("log_std")?;
         if obs_rms.mean.len() != obs_dim || obs_rms.var.len() != obs_dim || log_std.len() != act_dim
@@ -481,28 +478,24 @@ pub(crate) fn train_impl(
             path: dir.display().to_string(),
             message: m,
         };
-        let saved_log = saved.log();
+        let (saved_log, saved_log_std) = (saved.log(), saved.log_std());
         if saved.iteration > iterations
             || saved.global_step != saved.iteration * t_n
-            || saved.log_len() != saved.iteration
-            || saved.log_std().len() != act_dim
-            || saved_log.is_none()
+            || saved_log
+                .as_ref()
+                .is_none_or(|l| l.len() != saved.iteration)
+            || saved_log_std.len() != act_dim
         {
             return Err(bad("inconsistent training checkpoint".into()));
         }
-        let actor = load_mlp(
-            &dir.join("actor.mlp"),
-            "ppo/actor_mean",
-            &actor_cfg,
-            &train_dev,
-        )?;
+        let actor = load_mlp(&dir.join("actor.mlp"), ACTOR_KIND, &actor_cfg, &train_dev)?;
         let critic = load_mlp(
             &dir.join("critic.mlp"),
-            "ppo/critic",
+            CRITIC_KIND,
             &critic_cfg,
             &train_dev,
         )?;
-        let log_std = Tensor::from_data(TensorData::new(saved.log_std(), [act_dim]), &train_dev);
+        let log_std = Tensor::from_data(TensorData::new(saved_log_std, [act_dim]), &train_dev);
         let loaded = ActorCritic {
             actor,
             critic,
@@ -510,7 +503,7 @@ pub(crate) fn train_impl(
         };
         let (o, ids) = load_optimizer(
             &dir.join("model.optim"),
-            "ppo/actor_critic",
+            MODEL_KIND,
             new_opt(),
             loaded.param_ids().len(),
         )?;
@@ -751,19 +744,19 @@ pub(crate) fn train_impl(
                     let acting = model.valid();
                     save_mlp(
                         &dir.join("actor.mlp"),
-                        "ppo/actor_mean",
+                        ACTOR_KIND,
                         &actor_cfg,
                         &acting.actor,
                     )?;
                     save_mlp(
                         &dir.join("critic.mlp"),
-                        "ppo/critic",
+                        CRITIC_KIND,
                         &critic_cfg,
                         &acting.critic,
                     )?;
                     save_optimizer(
                         &dir.join("model.optim"),
-                        "ppo/actor_critic",
+                        MODEL_KIND,
                         &opt,
                         &model.param_ids(),
                     )?;

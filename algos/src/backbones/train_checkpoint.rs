@@ -141,9 +141,6 @@ impl Saved {
     pub fn log(&self) -> Option<Vec<PpoLogRow>> {
         self.log.iter().map(|r| row_from_bits(r)).collect()
     }
-    pub fn log_len(&self) -> usize {
-        self.log.len()
-    }
     /// Whether `rms` (after the replay) is the state the checkpoint saw.
     pub fn replay_matches(&self, rms: &RunningMeanStd) -> bool {
         self.obs_rms == rms_bits(rms)
