@@ -403,6 +403,11 @@ fn datasets_hold_ten_trajectories_and_round_trip_through_npz() {
         Dataset::collect(&mut staged, 10, 100, &mut |_| space.sample_action(&mut rng)).unwrap(),
         d
     );
+    // Episode lengths that do not add up to the rows are refused.
+    let mut bad = d.clone();
+    bad.episode_lengths[0] += 1;
+    bad.save(&p).unwrap();
+    assert!(matches!(Dataset::load(&p), Err(EvoError::Dataset { .. })));
     // A file that is not a dataset is refused.
     std::fs::write(&p, b"not a zip").unwrap();
     assert!(matches!(Dataset::load(&p), Err(EvoError::Dataset { .. })));

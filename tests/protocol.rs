@@ -211,6 +211,33 @@ fn a_small_kappa_prunes_pi0_and_every_component_still_acts() {
 }
 
 #[test]
+fn kappa_holdout_scores_the_candidates_on_the_last_trajectories_only() {
+    // `lapse.kappa_holdout = 1`: the last of D_0's two trajectories is kept out of g_0's and
+    // π^off's training and κ's divergences are computed on it alone.
+    let (out, cache) = (scratch("holdout"), scratch("cache-holdout"));
+    let o = run(
+        &out,
+        &cache,
+        &["--stages", "1", "--set", "lapse.kappa_holdout=1"],
+    );
+    ok(&o);
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let rep = &r["seeds"][0]["stages"][0]["report"];
+    let data = serl_evolutions::Dataset::load(&out.join("seed-0").join("data-0.npz")).unwrap();
+    assert_eq!(data.episode_lengths.len(), 2);
+    assert_eq!(
+        rep["kappa/holdout_rows"].as_f64(),
+        Some(data.episode_lengths[1] as f64),
+        "{rep}"
+    );
+    let k = rep["kappa"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&k) && rep["divergence/offline"].as_f64().unwrap() > 0.0);
+    let _ = std::fs::remove_dir_all(out);
+    let _ = std::fs::remove_dir_all(cache);
+}
+
+#[test]
 fn unknown_names_and_keys_get_suggestions() {
     let cache = scratch("cache-bad");
     let out = scratch("bad");

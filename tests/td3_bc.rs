@@ -92,3 +92,58 @@ fn bad_datasets_are_refused() {
     d.actions.pop();
     assert!(train(&d, 1.0, &Td3BcConfig::default(), 0, &mut |_| {}).is_err());
 }
+
+/// `clip_actions` trains on the executed actions clip(a, ±max_action): with behaviour outputs
+/// three times outside the box the BC term can only reach them after clipping.
+#[test]
+fn clip_actions_learns_the_executed_actions() {
+    let mut data = dataset();
+    data.actions.iter_mut().for_each(|a| *a *= 3.0);
+    let cfg = Td3BcConfig {
+        iterations: 400,
+        batch_size: 64,
+        hidden: vec![64, 64],
+        alpha: 0.0,
+        seed: 4,
+        ..Td3BcConfig::default()
+    };
+    let raw = train(&data, 1.0, &cfg, 400, &mut |_| {}).unwrap().1;
+    let clip = Td3BcConfig {
+        clip_actions: true,
+        ..cfg
+    };
+    let clipped = train(&data, 1.0, &clip, 400, &mut |_| {}).unwrap().1;
+    // The raw targets are out of the actor's reach by (|a| − 1)² on every saturated component.
+    let floor: f32 = data
+        .actions
+        .iter()
+        .map(|a| (a.abs() - 1.0).max(0.0).powi(2))
+        .sum::<f32>()
+        / data.actions.len() as f32;
+    assert!(floor > 0.05, "the test data must leave the box ({floor})");
+    assert!(
+        raw[0].bc_loss >= floor * 0.9,
+        "raw {} floor {floor}",
+        raw[0].bc_loss
+    );
+    assert!(
+        clipped[0].bc_loss < 0.5 * raw[0].bc_loss,
+        "clipped {} raw {}",
+        clipped[0].bc_loss,
+        raw[0].bc_loss
+    );
+}
+
+#[test]
+fn truncate_keeps_the_first_rows() {
+    let data = dataset();
+    let n = data.len();
+    let t = data.clone().truncate(5);
+    assert_eq!(t.len(), 5);
+    assert_eq!(t.obs, data.obs[..5 * 11]);
+    assert_eq!(t.next_obs, data.next_obs[..5 * 11]);
+    assert_eq!(t.actions, data.actions[..15]);
+    assert_eq!(t.rewards, data.rewards[..5]);
+    assert_eq!(t.terminals, data.terminals[..5]);
+    assert_eq!(data.clone().truncate(n + 10).len(), n);
+}

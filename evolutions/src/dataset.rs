@@ -280,7 +280,8 @@ impl Dataset {
             && d.actions.len() == n * d.meta.action_dim
             && d.terminated.len() == n
             && d.truncated.len() == n
-            && d.episode_returns.len() == d.episode_lengths.len();
+            && d.episode_returns.len() == d.episode_lengths.len()
+            && d.episode_lengths.iter().map(|&l| l as u128).sum::<u128>() == n as u128;
         if !ok {
             return Err(bad(
                 "array sizes disagree with the layouts in meta_json (truncated or edited file?)"

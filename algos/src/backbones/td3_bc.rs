@@ -50,6 +50,10 @@ pub struct Td3BcConfig {
     pub smoothing_samples: usize,
     /// States of each batch the smoothing term is computed on.
     pub smoothing_batch: usize,
+    /// Train on the actions the environment executed, clip(a, ±max_action), instead of the
+    /// behaviour policy's raw output stored in D_n. Off by default (the authors' code learns from
+    /// the raw output); docs/results/lapse/README.md has the measured difference.
+    pub clip_actions: bool,
     pub seed: u64,
 }
 
@@ -70,6 +74,7 @@ impl Default for Td3BcConfig {
             smoothing_eps: 0.001,
             smoothing_samples: 10,
             smoothing_batch: 64,
+            clip_actions: false,
             seed: 0,
         }
     }
@@ -94,6 +99,16 @@ impl Transitions {
     }
     pub fn is_empty(&self) -> bool {
         self.rewards.is_empty()
+    }
+    /// The first `rows` transitions (all of them if there are fewer).
+    pub fn truncate(mut self, rows: usize) -> Self {
+        let rows = rows.min(self.len());
+        self.obs.truncate(rows * self.obs_dim);
+        self.next_obs.truncate(rows * self.obs_dim);
+        self.actions.truncate(rows * self.act_dim);
+        self.rewards.truncate(rows);
+        self.terminals.truncate(rows);
+        self
     }
 }
 
@@ -269,6 +284,14 @@ pub fn train(
             .collect()
     };
     let (obs, next_obs) = (norm(&data.obs), norm(&data.next_obs));
+    let actions: Vec<f32> = if cfg.clip_actions {
+        data.actions
+            .iter()
+            .map(|a| a.clamp(-max_action, max_action))
+            .collect()
+    } else {
+        data.actions.clone()
+    };
     // Smoothing radius in raw units, per dimension in normalised units: ε / std_j.
     let raw_eps =
         cfg.smoothing_eps * data.obs.iter().map(|v| v.abs()).sum::<f32>() / (n * od) as f32;
@@ -305,7 +328,7 @@ pub fn train(
                 .collect()
         };
         let s = t2(gather(&obs, od), b, od, &dev);
-        let a = t2(gather(&data.actions, ad), b, ad, &dev);
+        let a = t2(gather(&actions, ad), b, ad, &dev);
         let r = t2(gather(&data.rewards, 1), b, 1, &dev);
         let s2 = t2(gather(&next_obs, od), b, od, &dev);
         let not_done = t2(

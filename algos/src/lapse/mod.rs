@@ -36,6 +36,16 @@ pub struct LapseConfig {
     pub no_offline: bool,
     /// `--fixed-kappa K`: κ = K at every stage instead of Eq. 9.
     pub fixed_kappa: Option<f64>,
+    /// Trajectories of D_n (its last ones) held out from training g_n and π^off and used alone for
+    /// κ's divergences, so that Eq. 9 compares how each candidate generalises rather than how well
+    /// it fits its own training data. 0 (the default, the paper and the authors' code): both are
+    /// trained on all of D_n and the divergences are computed on it. Applied only where Eq. 9 is
+    /// (both candidates, no fixed κ) and when D_n has more trajectories than K and ≥ 2 rows are
+    /// left to train on; `kappa/holdout_rows` reports the rows held out (0 when none).
+    pub kappa_holdout: usize,
+    /// Compare the executed actions, clip(·, ±max_action), in κ's divergences instead of the raw
+    /// outputs (default false: raw, as the authors' code).
+    pub kappa_executed: bool,
 }
 
 impl Default for LapseConfig {
@@ -50,6 +60,8 @@ impl Default for LapseConfig {
             no_recon: false,
             no_offline: false,
             fixed_kappa: None,
+            kappa_holdout: 0,
+            kappa_executed: false,
         }
     }
 }
@@ -93,7 +105,7 @@ impl LapseConfig {
 /// (Eq. 9 with `j_ratio` = J_n(π_n)/J_0(π_0)), and the new ensemble member. `n` is the index of
 /// the evolution (0 for the first). `seed` seeds both trainings. Returns the stage's scalars:
 /// `kappa`, `beta`, `recon/final_loss`, `offline/critic_loss`, `offline/bc_loss`,
-/// `offline/smoothing_loss`, `divergence/recon`, `divergence/offline`.
+/// `offline/smoothing_loss`, `divergence/recon`, `divergence/offline`, `kappa/holdout_rows`.
 pub fn adapt(
     policy: &mut LapsePolicy,
     cfg: &LapseConfig,
@@ -129,6 +141,37 @@ pub fn adapt(
     }
     let ad = data.meta.action_dim;
     let sigma = policy.sigma().to_vec();
+    // Rows 0..fit train g_n and π^off; rows eval_from..rows give κ's divergences (all of D_n
+    // without a hold-out, or when D_n has too few trajectories to spare any).
+    if data.actions.len() != rows * ad {
+        return Err(AlgoError::Invalid(format!(
+            "D_{n}: {} action values for {rows} rows of {ad}",
+            data.actions.len()
+        )));
+    }
+    let lengths: Vec<usize> = data.episode_lengths.iter().map(|&l| l as usize).collect();
+    let whole = data
+        .episode_lengths
+        .iter()
+        .map(|&l| l as u128)
+        .sum::<u128>()
+        == rows as u128;
+    // Only where Eq. 9 is used (both candidates, no fixed κ): elsewhere the rows would be lost.
+    let eq9 = !cfg.no_recon && !cfg.no_offline && cfg.fixed_kappa.is_none();
+    let held: usize = if eq9 && whole && cfg.kappa_holdout > 0 && lengths.len() > cfg.kappa_holdout
+    {
+        lengths[lengths.len() - cfg.kappa_holdout..].iter().sum()
+    } else {
+        0
+    };
+    let fit = if held > 0 && rows - held >= 2 {
+        rows - held
+    } else {
+        rows
+    };
+    let eval_from = if fit < rows { fit } else { 0 };
+    report.insert("kappa/holdout_rows".into(), (rows - fit) as f64);
+    let (old_fit, new_fit) = (&old[..fit * od], &new[..fit * nd]);
     // Reconstruction g_n: s_{n+1} → s_n (Eq. 1–3).
     let recon = if cfg.no_recon {
         None
@@ -139,7 +182,7 @@ pub fn adapt(
         };
         let total = rc.iterations.max(1) as f64;
         let every = (rc.iterations / 20).max(1);
-        let (g, log) = reconstruction::train(new, old, nd, od, &rc, every, &mut |r| {
+        let (g, log) = reconstruction::train(new_fit, old_fit, nd, od, &rc, every, &mut |r| {
             progress("reconstruction", r.iteration as f64 / total)
         })?;
         if let Some(last) = log.last() {
@@ -158,7 +201,7 @@ pub fn adapt(
             seed: seed.wrapping_add(1),
             ..cfg.offline.clone()
         };
-        let t = offline::transitions(data, true)?;
+        let t = offline::transitions(data, true)?.truncate(fit);
         let total = tc.iterations.max(1) as f64;
         let every = (tc.iterations / 20).max(1);
         let (p, log) = td3_bc::train(&t, policy.max_action(), &tc, every, &mut |r| {
@@ -174,23 +217,35 @@ pub fn adapt(
     // κ_{n+1} (Eq. 9): divergences from the behaviour actions of D_n.
     let mut pred_recon = Vec::with_capacity(rows * ad);
     let mut pred_off = Vec::with_capacity(rows * ad);
+    let new_eval = &new[eval_from * nd..];
     if let Some(g) = &recon {
-        let back = g.reconstruct_batch(new)?;
+        let back = g.reconstruct_batch(new_eval)?;
         for r in back.chunks(od) {
             pred_recon.extend(policy.act(r)?);
         }
     }
     if let Some(p) = &off {
-        for r in new.chunks(nd) {
+        for r in new_eval.chunks(nd) {
             pred_off.extend(p.act(r));
+        }
+    }
+    let mut behaviour = data.actions[eval_from * ad..].to_vec();
+    if cfg.kappa_executed {
+        let m = policy.max_action();
+        for v in pred_recon
+            .iter_mut()
+            .chain(pred_off.iter_mut())
+            .chain(behaviour.iter_mut())
+        {
+            *v = v.clamp(-m, m);
         }
     }
     let kappa = match (&recon, &off) {
         (None, _) => 0.0,
         (_, None) => 1.0,
         _ => {
-            let d_r = kappa::divergence(cfg.divergence, &pred_recon, &data.actions, &sigma);
-            let d_o = kappa::divergence(cfg.divergence, &pred_off, &data.actions, &sigma);
+            let d_r = kappa::divergence(cfg.divergence, &pred_recon, &behaviour, &sigma);
+            let d_o = kappa::divergence(cfg.divergence, &pred_off, &behaviour, &sigma);
             report.insert("divergence/recon".into(), d_r);
             report.insert("divergence/offline".into(), d_o);
             cfg.fixed_kappa
