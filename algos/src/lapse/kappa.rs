@@ -8,7 +8,7 @@
 //! Gaussian with π_0's state-independent σ, so KL(π_n ‖ candidate) = Σ_j (a_j − μ_j)² / (2σ_j²);
 //! `action-mse` is the authors' public code (mean squared action difference). The divergences are
 //! averaged over the whole of D_n (the public code: over training batches of the last 25 % of
-//! the stage's iterations).
+//! the stage's iterations), or over its last trajectories alone with `LapseConfig::kappa_holdout`.
 use serde::{Deserialize, Serialize};
 
 /// Which divergence κ compares with.
