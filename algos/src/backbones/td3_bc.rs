@@ -284,13 +284,13 @@ pub fn train(
             .collect()
     };
     let (obs, next_obs) = (norm(&data.obs), norm(&data.next_obs));
-    let actions: Vec<f32> = if cfg.clip_actions {
+    let actions: std::borrow::Cow<[f32]> = if cfg.clip_actions {
         data.actions
             .iter()
             .map(|a| a.clamp(-max_action, max_action))
             .collect()
     } else {
-        data.actions.clone()
+        std::borrow::Cow::Borrowed(&data.actions)
     };
     // Smoothing radius in raw units, per dimension in normalised units: ε / std_j.
     let raw_eps =

@@ -101,6 +101,20 @@ impl LapseConfig {
     }
 }
 
+/// Rows of D_n's last `k` trajectories, or 0 when there is nothing to hold out (k = 0, no more
+/// than k trajectories, or episode lengths that do not add up to the rows).
+fn holdout_rows(data: &Dataset, k: usize) -> usize {
+    let lengths = &data.episode_lengths;
+    let total: u128 = lengths.iter().map(|&l| l as u128).sum();
+    if k == 0 || lengths.len() <= k || total != data.len() as u128 {
+        return 0;
+    }
+    lengths[lengths.len() - k..]
+        .iter()
+        .map(|&l| l as usize)
+        .sum()
+}
+
 /// One stage of Lapse (Alg. 3, lines 4–8) from D_n alone: g_n, π^off_{n+1} with β_{n+1}, κ_{n+1}
 /// (Eq. 9 with `j_ratio` = J_n(π_n)/J_0(π_0)), and the new ensemble member. `n` is the index of
 /// the evolution (0 for the first). `seed` seeds both trainings. Returns the stage's scalars:
@@ -149,18 +163,10 @@ pub fn adapt(
             data.actions.len()
         )));
     }
-    let lengths: Vec<usize> = data.episode_lengths.iter().map(|&l| l as usize).collect();
-    let whole = data
-        .episode_lengths
-        .iter()
-        .map(|&l| l as u128)
-        .sum::<u128>()
-        == rows as u128;
     // Only where Eq. 9 is used (both candidates, no fixed κ): elsewhere the rows would be lost.
     let eq9 = !cfg.no_recon && !cfg.no_offline && cfg.fixed_kappa.is_none();
-    let held: usize = if eq9 && whole && cfg.kappa_holdout > 0 && lengths.len() > cfg.kappa_holdout
-    {
-        lengths[lengths.len() - cfg.kappa_holdout..].iter().sum()
+    let held = if eq9 {
+        holdout_rows(data, cfg.kappa_holdout)
     } else {
         0
     };
