@@ -8,30 +8,19 @@
 //! cargo run --release --example plugin_algo -- list algos
 //! ```
 use serl_bench::algos::backbones::ppo::PpoPolicy;
+use serl_bench::algos::options::{OptionHelp, Options};
+use serl_bench::envs::{Action, Obs};
 use serl_bench::zoo::agent::Progress;
 use serl_bench::zoo::agents::pretrain::PretrainConfig;
 use serl_bench::zoo::config::section;
-use serl_bench::zoo::{Agent, Report, StageInfo, Zoo, ZooError};
+use serl_bench::zoo::{Agent, Method, Report, Section, StageInfo, Zoo, ZooError};
 use std::path::Path;
 
-/// The algorithm's defaults: presets as in the shipped configs.
+/// The algorithm's own section per preset; `[protocol]` and `[pretrain]` come from serl-bench's
+/// shared presets (configs/common.toml), so this plug-in reuses the built-in methods' cached π_0.
 pub const DEFAULTS: &str = r#"
-[paper.protocol]
-trajectories = 10
-eval_episodes = 10
-[paper.pretrain]
-steps = 1000000
 [paper.linear_recon]
 ridge = 1e-3
-
-[quick.protocol]
-trajectories = 2
-eval_episodes = 2
-[quick.pretrain]
-steps = 16384
-num_steps = 1024
-num_minibatches = 16
-update_epochs = 4
 "#;
 
 #[derive(serde::Serialize, serde::Deserialize, Clone, Debug)]
@@ -44,6 +33,23 @@ pub struct LinearReconConfig {
 impl Default for LinearReconConfig {
     fn default() -> Self {
         Self { ridge: 1e-3 }
+    }
+}
+
+/// The schema of `[linear_recon]`: what `--set linear_recon.KEY=…` accepts and `describe` shows.
+impl Options for LinearReconConfig {
+    fn help() -> Vec<OptionHelp> {
+        vec![OptionHelp::new(
+            "ridge",
+            "float",
+            "ridge penalty λ (standardised inputs)",
+        )]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if !(self.ridge.is_finite() && self.ridge >= 0.0) {
+            return Err(format!("ridge must be ≥ 0, got {}", self.ridge));
+        }
+        Ok(())
     }
 }
 
@@ -189,12 +195,13 @@ impl Agent for LinearRecon {
         self.maps.clear();
         Ok(())
     }
-    fn act(&self, obs: &[f64]) -> serl_bench::zoo::Result<Vec<f32>> {
-        let mut s = obs.to_vec();
+    fn act(&self, obs: &Obs) -> serl_bench::zoo::Result<Action> {
+        let mut s = serl_bench::zoo::agent::vector(obs, "linear-recon")?.to_vec();
         for m in self.maps.iter().rev() {
             s = m.apply(&s);
         }
-        Ok(self.pi0.as_ref().ok_or_else(|| err("no π_0"))?.mean(&s))
+        let pi0 = self.pi0.as_ref().ok_or_else(|| err("no π_0"))?;
+        Ok(Action::Continuous(pi0.mean(&s)))
     }
     fn adapt(
         &mut self,
@@ -240,15 +247,22 @@ impl Agent for LinearRecon {
     }
 }
 
-/// The plug-in's entry point: one `register` call per algorithm.
+/// The plug-in's entry point: one `register` call per algorithm, declaring its config sections
+/// (and, if it has them, switches, per-stage columns and charts; see `serl_bench::zoo::Method`).
 pub fn register(zoo: &mut Zoo) {
-    zoo.register(
+    let m = Method::new(
         "linear-recon",
         "example plug-in: π_0 ∘ ridge-regression maps from each new observation space back to S_0",
         DEFAULTS,
         make,
     )
-    .expect("valid defaults");
+    .section(Section::of::<PretrainConfig>("pretrain"))
+    .section(Section::of::<LinearReconConfig>("linear_recon"))
+    .column(
+        "recon/mse",
+        "in-sample mean squared error of the stage's map",
+    );
+    zoo.register(m).expect("valid defaults");
 }
 
 fn main() -> std::process::ExitCode {

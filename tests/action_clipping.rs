@@ -24,8 +24,11 @@ fn evaluation_charges_the_control_cost_of_the_clipped_action() {
     assert!((b.reward - a.reward - 0.1 * 8.0 * ad as f64).abs() < 1e-4);
 }
 
+/// Hopper under `ClipAction`, staged as the protocol stages it.
 fn staged_hopper() -> StagedEnv {
-    let env = make("Hopper-v5").unwrap();
+    let env: Box<dyn serl_envs::Env> = Box::new(serl_envs::wrappers::ClipAction::new(
+        make("Hopper-v5").unwrap(),
+    ));
     let chain = Schedule::named("paper", env.as_ref())
         .unwrap()
         .build(env.as_ref(), 2)

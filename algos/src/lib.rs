@@ -6,6 +6,7 @@ pub mod backbones;
 pub mod error;
 pub mod lapse;
 pub mod nn;
+pub mod options;
 
 pub use error::{AlgoError, Result};
 

@@ -83,10 +83,11 @@ impl Dataset {
     }
 
     /// Collects `trajectories` episodes with `policy` acting on s_n, with the overlap period on.
-    /// The env is reset with `seed`, `seed + 1`, … for the successive episodes. Continuous actions
-    /// are executed clipped to the action space (`ClipAction`, as the policies were trained under)
-    /// and stored as the policy gave them (the behaviour policy's output, as the authors' code
-    /// stores it; a Gaussian policy's mean may lie outside the box).
+    /// The env is reset with `seed`, `seed + 1`, … for the successive episodes. Actions are
+    /// stored as the policy gave them (the behaviour policy's output, as the authors' code stores
+    /// it; a Gaussian policy's mean may lie outside the box) and passed to `env` unchanged: build
+    /// the staged env on `serl_envs::wrappers::ClipAction` to execute them clipped to the action
+    /// box, as the policies were trained (the protocol and `serl-bench data collect` do).
     pub fn collect(
         env: &mut StagedEnv,
         trajectories: usize,
@@ -119,14 +120,7 @@ impl Dataset {
             let (mut ret, mut len) = (0.0, 0u64);
             loop {
                 let a = policy(&s);
-                let step = match (&a, env.action_space().as_box()) {
-                    (Action::Continuous(v), Some(b)) => {
-                        let mut c = v.clone();
-                        b.clip_f32(&mut c);
-                        env.step(&Action::Continuous(c))?
-                    }
-                    _ => env.step(&a)?,
-                };
+                let step = env.step(&a)?;
                 let (ns, ns1) = pair(env);
                 let data = d.get_or_insert_with(|| Dataset {
                     meta: meta.clone(),

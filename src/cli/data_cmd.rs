@@ -78,7 +78,9 @@ fn collect(a: &CollectArgs) -> Result<()> {
             a.policy
         );
     }
+    // Executed as the protocol executes actions: clipped to the box by `ClipAction`.
     let env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
+    let env: Box<dyn serl_envs::Env> = Box::new(serl_envs::wrappers::ClipAction::new(env));
     let mut env = staged(env, &a.schedule, a.stage, a.seed)?;
     let space = env.action_space().clone();
     let mut rng = StdRng::seed_from_u64(a.seed ^ 0x5EED);

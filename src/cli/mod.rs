@@ -1,11 +1,12 @@
 //! The `serl-bench` command line (clap): argument definitions and dispatch.
 mod data_cmd;
+mod describe_cmd;
 mod env_cmd;
 mod plot_cmd;
 pub mod run_cmd;
 mod train_cmd;
 
-use clap::{Parser, Subcommand};
+use clap::{Arg, ArgAction, ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// serl-bench: state-evolvable reinforcement learning on Gymnasium-exact MuJoCo tasks.
 ///
@@ -63,6 +64,11 @@ pub enum Command {
     /// Datasets D_n of paired observations: collect and inspect them.
     #[command(subcommand)]
     Data(data_cmd::DataCommand),
+    /// What a method declares: presets, switches, per-stage columns, every option with its default.
+    Describe {
+        /// The method (`serl-bench list algos`).
+        algo: String,
+    },
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -81,7 +87,10 @@ pub fn main() -> std::process::ExitCode {
 /// As [`main`], with the algorithms of `zoo`: the entry point for crates that register algorithms
 /// of their own (see examples/plugin_algo.rs).
 pub fn main_with(zoo: serl_zoo::Zoo) -> std::process::ExitCode {
-    let cli = Cli::parse();
+    let cli = match parse_from(&zoo, std::env::args_os()) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
     match run_with(&zoo, cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -89,6 +98,58 @@ pub fn main_with(zoo: serl_zoo::Zoo) -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The command line with a flag for every switch the methods of `zoo` declare (`--no-recon`,
+/// `--fixed-kappa K`, …; a flag declared by several methods appears once).
+pub fn command(zoo: &serl_zoo::Zoo) -> clap::Command {
+    let mut cmd = Cli::command();
+    let mut seen = Vec::new();
+    for a in zoo.entries().flat_map(|m| &m.ablations) {
+        if seen.contains(&a.flag) {
+            continue;
+        }
+        seen.push(a.flag);
+        let arg = Arg::new(a.flag)
+            .long(a.flag)
+            .help(a.help)
+            .help_heading("Method switches");
+        cmd = cmd.arg(match a.value {
+            Some(v) => arg.value_name(v).num_args(1).action(ArgAction::Set),
+            None => arg.action(ArgAction::SetTrue),
+        });
+    }
+    cmd
+}
+
+/// Parses `args` (program name first) against [`command`]`(zoo)`.
+pub fn parse_from<I, T>(zoo: &serl_zoo::Zoo, args: I) -> Result<Cli, clap::Error>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let m = command(zoo).try_get_matches_from(args)?;
+    let mut cli = Cli::from_arg_matches(&m)?;
+    cli.run.ablations = given_switches(zoo, &m);
+    Ok(cli)
+}
+
+/// The declared switches present in `m`, with their values.
+fn given_switches(zoo: &serl_zoo::Zoo, m: &ArgMatches) -> Vec<(String, Option<String>)> {
+    let mut out: Vec<(String, Option<String>)> = Vec::new();
+    for a in zoo.entries().flat_map(|e| &e.ablations) {
+        if out.iter().any(|(f, _)| f == a.flag) {
+            continue;
+        }
+        let given = match a.value {
+            Some(_) => m.get_one::<String>(a.flag).map(|v| Some(v.clone())),
+            None => m.get_flag(a.flag).then_some(None),
+        };
+        if let Some(v) = given {
+            out.push((a.flag.to_string(), v));
+        }
+    }
+    out
 }
 
 /// Runs a parsed command line with the built-in algorithms.
@@ -103,6 +164,7 @@ pub fn run_with(zoo: &serl_zoo::Zoo, cli: Cli) -> anyhow::Result<()> {
     };
     match command {
         Command::Report(a) => run_cmd::report(&a),
+        Command::Describe { algo } => describe_cmd::describe(zoo, &algo),
         Command::List {
             what: ListWhat::Algos,
         } => {

@@ -6,9 +6,8 @@ use crate::plot::{self, Series};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use serl_zoo::Zoo;
 use serl_zoo::protocol::{self, Event, RunResults, RunSpec};
-use std::collections::BTreeMap;
+use serl_zoo::{Method, Zoo};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug, Default)]
@@ -40,21 +39,13 @@ pub struct RunArgs {
     /// Overrides, e.g. --set lapse.recon.iterations=2000 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
-    /// Ablation: no reconstruction path (Lapse's κ = 0).
-    #[arg(long)]
-    pub no_recon: bool,
-    /// Ablation: no offline policy (Lapse's κ = 1).
-    #[arg(long)]
-    pub no_offline: bool,
-    /// Ablation: π_0 by plain PPO instead of Wocar-PPO.
-    #[arg(long)]
-    pub no_robust: bool,
-    /// Ablation: a fixed κ instead of Eq. 9.
-    #[arg(long)]
-    pub fixed_kappa: Option<f64>,
     /// π_0 cache folder (default $SERL_BENCH_CACHE or ~/.cache/serl-bench/pi0).
     #[arg(long)]
     pub cache: Option<PathBuf>,
+    /// The methods' own switches given on the command line (`--no-recon`, `--fixed-kappa 0.5`),
+    /// as (flag, value); filled from the flags the registered methods declare.
+    #[arg(skip)]
+    pub ablations: Vec<(String, Option<String>)>,
 }
 
 #[derive(Args, Debug)]
@@ -102,33 +93,14 @@ pub fn run(zoo: &Zoo, a: &RunArgs) -> Result<()> {
     zoo.get(algo)?;
     let env = serl_envs::spec(&a.env)?.id.to_string();
     let mut sets = Vec::new();
-    let mut label = algo.to_string();
     if let Some(s) = &a.schedule {
         sets.push(format!("protocol.schedule={}", toml_str(s)));
     }
     if let Some(n) = a.stages {
         sets.push(format!("protocol.stages={n}"));
     }
-    for (on, key, name) in [
-        (a.no_recon, "lapse.no_recon=true", " --no-recon"),
-        (a.no_offline, "lapse.no_offline=true", " --no-offline"),
-        (a.no_robust, "pretrain.algo=\"ppo\"", " --no-robust"),
-    ] {
-        if on {
-            if algo != "lapse" && key.starts_with("lapse.") {
-                bail!("{} is an ablation of lapse, not of {algo}", name.trim());
-            }
-            sets.push(key.to_string());
-            label += name;
-        }
-    }
-    if let Some(k) = a.fixed_kappa {
-        if algo != "lapse" {
-            bail!("--fixed-kappa is an ablation of lapse, not of {algo}");
-        }
-        sets.push(format!("lapse.fixed_kappa={k}"));
-        label += &format!(" --fixed-kappa {k}");
-    }
+    let (ablation_sets, label) = ablations(zoo, algo, &a.ablations)?;
+    sets.extend(ablation_sets);
     sets.extend(a.sets.iter().cloned());
     let file = match &a.config {
         Some(p) => {
@@ -182,7 +154,7 @@ pub fn run(zoo: &Zoo, a: &RunArgs) -> Result<()> {
         Event::Message(m) => bar.println(m),
     })?;
     bar.finish_and_clear();
-    plots(&out, &results)?;
+    plots(&out, &results, zoo.get(algo)?)?;
     println!(
         "{} on {}: normalised score {:.1} ± {:.1} over {} seed(s) in {:.1} min — {}",
         results.label,
@@ -230,9 +202,58 @@ fn per_stage(
     })
 }
 
-/// returns.png (J per stage, Figure 2 style) and components.png (κ and the component returns,
-/// Figure 4 style).
-fn plots(out: &Path, r: &RunResults) -> Result<()> {
+/// The config assignments and the run label of the method's switches given on the command
+/// line, in the order the method declares them; a switch of another method is refused.
+fn ablations(
+    zoo: &Zoo,
+    algo: &str,
+    given: &[(String, Option<String>)],
+) -> Result<(Vec<String>, String)> {
+    let method = zoo.get(algo)?;
+    for (flag, _) in given {
+        if method.find_ablation(flag).is_err() {
+            let owners: Vec<&str> = zoo
+                .entries()
+                .filter(|m| m.find_ablation(flag).is_ok())
+                .map(|m| m.name.as_str())
+                .collect();
+            bail!(
+                "--{flag} is an ablation of {}, not of {algo}",
+                owners.join(" and ")
+            );
+        }
+    }
+    let (mut sets, mut label) = (Vec::new(), algo.to_string());
+    for ab in &method.ablations {
+        if let Some((_, value)) = given.iter().find(|(f, _)| f == ab.flag) {
+            sets.extend(ab.assignments(value.as_deref()));
+            label += &format!(" --{}", ab.flag);
+            if let Some(v) = value {
+                label += &format!(" {v}");
+            }
+        }
+    }
+    Ok((sets, label))
+}
+
+/// Per-stage series of a run: J (mean ± std over seeds) at stage k of `f`.
+fn stage_series(
+    r: &RunResults,
+    name: &str,
+    f: &dyn Fn(&protocol::StageResult) -> Option<f64>,
+) -> Option<Series> {
+    per_stage(r, name, &|k, s| {
+        if k == 0 {
+            None
+        } else {
+            s.stages.get(k - 1).and_then(f)
+        }
+    })
+}
+
+/// returns.png (J per stage with the component policies' returns, Figure 2 and 4 style) and the
+/// charts the method declares (e.g. κ per stage).
+fn plots(out: &Path, r: &RunResults, method: &Method) -> Result<()> {
     let j = |k: usize, s: &protocol::SeedState| {
         if k == 0 {
             s.pi0.as_ref().map(|p| p.j0)
@@ -243,17 +264,11 @@ fn plots(out: &Path, r: &RunResults) -> Result<()> {
     let mut series: Vec<Series> = per_stage(r, &format!("{} π_n", r.label), &j)
         .into_iter()
         .collect();
-    for v in ["recon", "offline"] {
-        let f = move |k: usize, s: &protocol::SeedState| {
-            if k == 0 {
-                None
-            } else {
-                s.stages
-                    .get(k - 1)
-                    .and_then(|st| st.variants.get(v).copied())
-            }
-        };
-        series.extend(per_stage(r, &format!("π^{v}_n"), &f));
+    let declared: Vec<&str> = method.variants.iter().map(|v| v.name).collect();
+    for v in r.variants(&declared) {
+        series.extend(stage_series(r, &format!("π^{v}_n"), &|st| {
+            st.variants.get(&v).copied()
+        }));
     }
     plot::line_chart(
         &out.join("returns.png"),
@@ -262,71 +277,45 @@ fn plots(out: &Path, r: &RunResults) -> Result<()> {
         "J_n (mean over evaluation episodes)",
         &series,
     )?;
-    let kappa = |k: usize, s: &protocol::SeedState| {
-        (k > 0)
-            .then(|| {
-                s.stages
-                    .get(k - 1)
-                    .and_then(|st| st.report.get("kappa").copied())
-            })
-            .flatten()
-    };
-    if let Some(ks) = per_stage(r, "κ_n", &kappa) {
-        plot::line_chart(
-            &out.join("kappa.png"),
-            &format!("{}: adaptive weight κ per stage ({})", r.env, r.label),
-            "stage n",
-            "κ_n",
-            &[ks],
-        )?;
+    for chart in &method.charts {
+        let drawn: Vec<Series> = chart
+            .series
+            .iter()
+            .filter_map(|(key, name)| stage_series(r, name, &|st| st.report.get(*key).copied()))
+            .collect();
+        if !drawn.is_empty() {
+            plot::line_chart(
+                &out.join(chart.file),
+                &format!("{}: {} ({})", r.env, chart.title, r.label),
+                "stage n",
+                chart.y_label,
+                &drawn,
+            )?;
+        }
     }
     Ok(())
 }
 
 /// `serl-bench report`: the Table 1 style Markdown table of normalised scores.
 pub fn report(a: &ReportArgs) -> Result<()> {
-    let mut cells: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
-    let (mut envs, mut labels) = (Vec::new(), Vec::new());
-    for d in &a.runs {
-        let r = protocol::load_results(d)?;
-        if !envs.contains(&r.env) {
-            envs.push(r.env.clone());
-        }
-        if !labels.contains(&r.label) {
-            labels.push(r.label.clone());
-        }
-        cells
-            .entry((r.env.clone(), r.label.clone()))
-            .or_default()
-            .extend(r.seeds.iter().filter_map(|s| s.score));
+    let table = serl_zoo::report::score_table(&a.runs)?;
+    for m in &table.merged {
+        eprintln!("note: {m}");
     }
-    let stat = |v: &[f64]| {
-        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
-        (
-            m,
-            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt(),
-        )
-    };
-    println!("| Task | {} |", labels.join(" | "));
-    println!("|---|{}", "---|".repeat(labels.len()));
-    let mut groups = Vec::new();
-    for e in &envs {
-        let mut row = Vec::new();
-        let mut bars = Vec::new();
-        for l in &labels {
-            match cells.get(&(e.clone(), l.clone())) {
-                Some(v) if !v.is_empty() => {
-                    let (m, s) = stat(v);
-                    row.push(format!("{m:.2} ± {s:.2} (n={})", v.len()));
-                    bars.push((l.clone(), m, s));
-                }
-                _ => row.push("—".into()),
-            }
-        }
-        println!("| {e} | {} |", row.join(" | "));
-        groups.push((e.clone(), bars));
-    }
+    print!("{}", table.markdown());
     if let Some(p) = &a.plot {
+        let groups: Vec<(String, Vec<(String, f64, f64)>)> = table
+            .envs
+            .iter()
+            .map(|e| {
+                let bars = table
+                    .labels
+                    .iter()
+                    .filter_map(|l| table.stat(e, l).map(|(m, s, _)| (l.clone(), m, s)))
+                    .collect();
+                (e.clone(), bars)
+            })
+            .collect();
         plot::bar_chart(p, "Normalised retained performance (%)", "score", &groups)?;
         println!("{}", p.display());
     }
@@ -336,6 +325,15 @@ pub fn report(a: &ReportArgs) -> Result<()> {
 /// `serl-bench list algos`.
 pub fn list_algos(zoo: &Zoo) {
     for e in zoo.entries() {
+        let flags: Vec<String> = e
+            .ablations
+            .iter()
+            .map(|a| format!("--{}", a.flag))
+            .collect();
         println!("  {:<10} {}", e.name, e.description);
+        if !flags.is_empty() {
+            println!("  {:<10} switches: {}", "", flags.join(" "));
+        }
     }
+    println!("(serl-bench describe NAME lists a method's options with their defaults)");
 }

@@ -1,10 +1,12 @@
 //! The [`Agent`] trait: what every SERL method does under the protocol (paper Alg. 3).
 use crate::error::Result;
+use serl_envs::{Action, Obs};
 use serl_evolutions::Dataset;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// Named scalars a method reports per phase (`kappa`, `recon/final_loss`, …).
+/// Named scalars a method reports per phase (`kappa`, `recon/final_loss`, …). Non-finite values
+/// are kept: run folders store them as the strings `NaN`, `inf`, `-inf`.
 pub type Report = BTreeMap<String, f64>;
 
 /// What the runner tells an agent at an adaptation.
@@ -25,7 +27,10 @@ pub type Progress<'a> = &'a mut dyn FnMut(&str, f64);
 
 /// A SERL method. Online interaction is allowed only in [`pretrain`](Agent::pretrain) (in M_0);
 /// [`adapt`](Agent::adapt) sees nothing but D_n. Object safe: the zoo stores `Box<dyn Agent>`.
-/// Vector observations (the MuJoCo tasks); pixel methods arrive with the pixel games.
+/// Both domains: observations are vectors or images ([`Obs`]), actions continuous or discrete
+/// ([`Action`]); D_n holds either kind ([`Dataset`]'s columns are f64 rows or u8 frames). The
+/// runner executes continuous actions clipped to the action box (`ClipAction`), so an agent
+/// returns its policy's raw output.
 pub trait Agent {
     /// A JSON description of everything π_0 depends on besides env and seed; runs with equal keys
     /// share a cached π_0.
@@ -44,7 +49,7 @@ pub trait Agent {
     fn save_pretrained(&self, dir: &Path) -> Result<()>;
     fn load_pretrained(&mut self, dir: &Path, env_id: &str) -> Result<()>;
     /// The deterministic action of the current policy π_n on s_n.
-    fn act(&self, obs: &[f64]) -> Result<Vec<f32>>;
+    fn act(&self, obs: &Obs) -> Result<Action>;
     /// Adapts to S_{n+1} from D_n alone and reports the stage's scalars.
     fn adapt(&mut self, data: &Dataset, info: &StageInfo, progress: Progress) -> Result<Report>;
     /// Component policies the runner also evaluates after an adaptation (Figure 4: `recon`,
@@ -53,11 +58,20 @@ pub trait Agent {
         Vec::new()
     }
     /// The action of a component policy named by [`variants`](Agent::variants).
-    fn act_variant(&self, variant: &str, obs: &[f64]) -> Result<Vec<f32>> {
+    fn act_variant(&self, variant: &str, obs: &Obs) -> Result<Action> {
         let _ = obs;
         Err(crate::ZooError::Config(format!("no variant `{variant}`")))
     }
     /// Saves / loads the whole current policy (π_n) after a stage.
     fn save(&self, dir: &Path) -> Result<()>;
     fn load(&mut self, dir: &Path) -> Result<()>;
+}
+
+/// The vector of a vector observation, or an error naming `who` (for agents of vector tasks).
+pub fn vector<'a>(obs: &'a Obs, who: &str) -> Result<&'a [f64]> {
+    obs.as_vector().ok_or_else(|| {
+        crate::ZooError::Config(format!(
+            "{who} acts on vector observations; this task gives images"
+        ))
+    })
 }

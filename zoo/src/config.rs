@@ -2,9 +2,11 @@
 //! preset and a `quick` preset that overrides parts of it; a `--config FILE` (same layout as one
 //! preset: `[protocol]`, `[pretrain]`, `[<algo>]` tables) and `--set key.path=value` overrides
 //! are merged on top, in that order. The resolved table is what a run folder records and what the
-//! π_0 cache key is made from. Unknown keys are refused when the table is read into the typed
-//! structs (`deny_unknown_fields`), with the nearest known key suggested.
+//! π_0 cache key is made from. [`check`] validates it against the method's typed sections (the
+//! schema) before any work: unknown sections and keys are refused with the nearest known key
+//! suggested, invalid values with the section's own message.
 use crate::error::{Result, ZooError};
+use crate::method::Section;
 use toml::{Table, Value};
 
 /// Deep-merges `over` into `base` (tables merge key by key, everything else is replaced).
@@ -25,22 +27,32 @@ pub fn parse(text: &str, what: &str) -> Result<Table> {
         .map_err(|e| ZooError::Config(format!("{what}: {e}")))
 }
 
-/// The preset `name` of an algorithm's defaults: `paper`, or `quick` merged over `paper`.
+/// The shared `[protocol]` / `[pretrain]` presets every method starts from.
+pub const COMMON: &str = include_str!("../../configs/common.toml");
+
+/// The preset `name` of a method: `configs/common.toml`'s `paper` with the method's `paper` over
+/// it, then (for another preset) both files' preset `name` over that.
 pub fn preset(defaults: &Table, name: &str, algo: &str) -> Result<Table> {
-    let get = |p: &str| -> Result<Table> {
-        match defaults.get(p) {
-            Some(Value::Table(t)) => Ok(t.clone()),
-            _ => Err(ZooError::Config(format!(
-                "{algo} has no preset `{p}` (presets: {})",
-                presets(defaults).join(", ")
-            ))),
-        }
-    };
-    let mut t = get("paper")?;
+    let common = parse(COMMON, "configs/common.toml")?;
+    let get = |t: &Table, p: &str| t.get(p).and_then(|v| v.as_table()).cloned();
+    let mut out = get(&common, "paper").unwrap_or_default();
+    merge(&mut out, &get(defaults, "paper").unwrap_or_default());
     if name != "paper" {
-        merge(&mut t, &get(name)?);
+        let (c, own) = (get(&common, name), get(defaults, name));
+        if c.is_none() && own.is_none() {
+            let mut all = presets(&common);
+            all.extend(presets(defaults));
+            all.sort();
+            all.dedup();
+            return Err(ZooError::Config(format!(
+                "{algo} has no preset `{name}` (presets: {})",
+                all.join(", ")
+            )));
+        }
+        merge(&mut out, &c.unwrap_or_default());
+        merge(&mut out, &own.unwrap_or_default());
     }
-    Ok(t)
+    Ok(out)
 }
 
 /// Preset names in an algorithm's defaults.
@@ -79,44 +91,66 @@ pub fn set(table: &mut Table, assignment: &str) -> Result<()> {
     Ok(())
 }
 
-/// Reads `table[key]` (or an empty table) into `T`, with unknown keys reported and the closest
-/// known key suggested.
+/// Reads `table[key]` (or an empty table) into `T`. Keys and values were checked against the
+/// method's schema by [`check`] before any agent is made; this is the typed read.
 pub fn section<T: serde::de::DeserializeOwned>(table: &Table, key: &str) -> Result<T> {
     let v = table
         .get(key)
         .cloned()
         .unwrap_or_else(|| Value::Table(Table::new()));
-    v.try_into().map_err(|e: toml::de::Error| {
-        let msg = e.to_string();
-        // serde's message lists the expected fields, and toml's names the nested table
-        // ("… in `recon`"): suggest the nearest field with its full path.
-        let first = msg.lines().next().unwrap_or("");
-        let nested = msg
-            .rsplit("in `")
-            .next()
-            .filter(|_| msg.contains("\nin `") || msg.contains("\n in `"))
-            .and_then(|r| r.split('`').next())
-            .map(|p| format!("{p}."))
+    v.try_into()
+        .map_err(|e: toml::de::Error| ZooError::Config(format!("[{key}]: {}", e.message())))
+}
+
+/// Checks a resolved config against the schema of `sections`, before any work is spent: every
+/// top-level table must be one of the sections, every key inside one a documented key of its
+/// schema (unknown ones are refused with the nearest known key, full path), and every section
+/// must deserialise into its typed struct and pass its validation.
+pub fn check(table: &Table, sections: &[Section], method: &str) -> Result<()> {
+    let names: Vec<&str> = sections.iter().map(|s| s.name).collect();
+    for (k, v) in table {
+        let Some(sec) = sections.iter().find(|s| s.name == k) else {
+            let hint = serl_envs::error::closest(k, names.iter().copied())
+                .map(|s| format!(" (did you mean `{s}`?)"))
+                .unwrap_or_default();
+            return Err(ZooError::Config(format!(
+                "unknown section `[{k}]`{hint}; {method} reads [{}]",
+                names.join("], [")
+            )));
+        };
+        let Some(t) = v.as_table() else {
+            return Err(ZooError::Config(format!("`{k}` must be a table ([{k}])")));
+        };
+        let keys: Vec<String> = (sec.help)().into_iter().map(|o| o.key).collect();
+        check_keys(t, "", &keys, k)?;
+        (sec.check)(v).map_err(|e| ZooError::Config(format!("[{k}] {e}")))?;
+    }
+    Ok(())
+}
+
+/// Refuses a key of `t` (under `prefix`) that is neither a documented key nor a table holding
+/// documented keys.
+fn check_keys(t: &Table, prefix: &str, known: &[String], section: &str) -> Result<()> {
+    for (k, v) in t {
+        let path = format!("{prefix}{k}");
+        if known.iter().any(|x| *x == path) {
+            continue;
+        }
+        let inner = format!("{path}.");
+        if let Some(sub) = v.as_table()
+            && known.iter().any(|x| x.starts_with(&inner))
+        {
+            check_keys(sub, &inner, known, section)?;
+            continue;
+        }
+        let hint = serl_envs::error::closest(&path, known.iter().map(|s| s.as_str()))
+            .map(|s| format!(" (did you mean `{section}.{s}`?)"))
             .unwrap_or_default();
-        let hint = first
-            .split("unknown field `")
-            .nth(1)
-            .and_then(|rest| rest.split('`').next())
-            .and_then(|unknown| {
-                let known: Vec<&str> = first
-                    .split("expected one of ")
-                    .nth(1)
-                    .or_else(|| first.split("expected ").nth(1))
-                    .unwrap_or("")
-                    .split(", ")
-                    .map(|s| s.trim_matches(|c: char| c == '`' || c.is_whitespace()))
-                    .collect();
-                serl_envs::error::closest(unknown, known.iter().copied())
-                    .map(|s| format!(" (did you mean `{key}.{nested}{s}`?)"))
-            })
-            .unwrap_or_default();
-        ZooError::Config(format!("[{key}]: {}{hint}", msg.trim()))
-    })
+        return Err(ZooError::Config(format!(
+            "unknown key `{section}.{path}`{hint}; `serl-bench describe` lists the keys"
+        )));
+    }
+    Ok(())
 }
 
 /// 64-bit FNV-1a of `text`: a hash that stays the same across Rust versions and machines (the

@@ -1,28 +1,18 @@
-//! The [`Zoo`]: algorithms by name, each with a one-line description, its shipped TOML defaults
-//! and a factory from a resolved config to a boxed [`Agent`].
+//! The [`Zoo`]: methods by name, each a [`Method`] declaration (description, presets, typed
+//! config sections, ablations, report columns, charts, factory). The built-in methods register
+//! themselves in `crate::agents`; this file knows none of them.
 use crate::agent::Agent;
 use crate::config;
 use crate::error::{Result, ZooError};
+use crate::method::{Method, Section};
+use crate::protocol::ProtocolConfig;
 use std::collections::BTreeMap;
 use toml::Table;
-
-/// Makes an agent for `env_id` from its resolved config table.
-pub type Factory = fn(config: &Table, env_id: &str) -> Result<Box<dyn Agent>>;
-
-/// One registered algorithm.
-#[derive(Clone)]
-pub struct AlgoEntry {
-    pub name: String,
-    pub description: String,
-    /// TOML text with a `[paper]` preset and optional others (`[quick]`) overriding it.
-    pub defaults: String,
-    pub factory: Factory,
-}
 
 /// The registry.
 #[derive(Clone, Default)]
 pub struct Zoo {
-    entries: BTreeMap<String, AlgoEntry>,
+    entries: BTreeMap<String, Method>,
 }
 
 impl Zoo {
@@ -30,41 +20,30 @@ impl Zoo {
     pub fn new() -> Self {
         Self::default()
     }
-    /// The algorithms serl-bench ships (see [`crate::agents::register`]).
-    pub fn builtin() -> Self {
-        let mut z = Self::new();
-        crate::agents::register(&mut z);
-        z
-    }
-    /// Adds (or replaces) an algorithm. The defaults must parse and have a `paper` preset.
-    pub fn register(
-        &mut self,
-        name: &str,
-        description: &str,
-        defaults: &str,
-        factory: Factory,
-    ) -> Result<()> {
-        let t = config::parse(defaults, &format!("defaults of {name}"))?;
-        config::preset(&t, "paper", name)?;
-        self.entries.insert(
-            name.to_string(),
-            AlgoEntry {
-                name: name.to_string(),
-                description: description.to_string(),
-                defaults: defaults.to_string(),
-                factory,
-            },
-        );
+    /// Adds (or replaces) a method. Its defaults must parse, and every preset of them (over
+    /// configs/common.toml) must pass its own schema.
+    pub fn register(&mut self, mut m: Method) -> Result<()> {
+        if !m.sections.iter().any(|s| s.name == "protocol") {
+            m.sections
+                .insert(0, Section::of::<ProtocolConfig>("protocol"));
+        }
+        let t = config::parse(&m.defaults, &format!("defaults of {}", m.name))?;
+        for p in ["paper".to_string()].into_iter().chain(config::presets(&t)) {
+            let resolved = config::preset(&t, &p, &m.name)?;
+            config::check(&resolved, &m.sections, &m.name)
+                .map_err(|e| ZooError::Config(format!("preset `{p}` of {}: {e}", m.name)))?;
+        }
+        self.entries.insert(m.name.clone(), m);
         Ok(())
     }
     pub fn names(&self) -> Vec<&str> {
         self.entries.keys().map(|s| s.as_str()).collect()
     }
-    pub fn entries(&self) -> impl Iterator<Item = &AlgoEntry> {
+    pub fn entries(&self) -> impl Iterator<Item = &Method> {
         self.entries.values()
     }
-    /// The entry for `name`, or an error naming the closest registered algorithm.
-    pub fn get(&self, name: &str) -> Result<&AlgoEntry> {
+    /// The method `name`, or an error naming the closest registered one.
+    pub fn get(&self, name: &str) -> Result<&Method> {
         self.entries.get(name).ok_or_else(|| ZooError::UnknownAlgo {
             name: name.to_string(),
             hint: serl_envs::error::closest(name, self.names())
@@ -73,7 +52,18 @@ impl Zoo {
             available: self.names().join(", "),
         })
     }
-    /// The resolved config: preset, then `config_file` text, then `--set` assignments.
+    /// The preset names of `name` (its own and configs/common.toml's).
+    pub fn presets(&self, name: &str) -> Result<Vec<String>> {
+        let own = config::parse(&self.get(name)?.defaults, name)?;
+        let mut all = config::presets(&config::parse(config::COMMON, "configs/common.toml")?);
+        all.extend(config::presets(&own));
+        all.sort();
+        all.dedup();
+        Ok(all)
+    }
+    /// The resolved config: preset, then `config_file` text, then `--set` assignments — checked
+    /// against the method's schema (unknown sections or keys, invalid values) before it is
+    /// returned.
     pub fn resolve(
         &self,
         name: &str,
@@ -90,6 +80,7 @@ impl Zoo {
         for s in sets {
             config::set(&mut t, s)?;
         }
+        config::check(&t, &e.sections, name)?;
         Ok(t)
     }
     /// Builds the agent.

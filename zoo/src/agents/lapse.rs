@@ -2,10 +2,11 @@
 //! κ_{n+1}, the ensemble and its pruning). Ablations are settings of `[lapse]`: `no_recon`,
 //! `no_offline`, `fixed_kappa`; `--no-robust` is `[pretrain] algo = "ppo"`.
 use super::pretrain::PretrainConfig;
-use crate::agent::{Agent, Progress, Report, StageInfo};
+use crate::agent::{Agent, Progress, Report, StageInfo, vector};
 use crate::config::section;
 use crate::error::{Result, ZooError};
 use serl_algos::lapse::{self, LapseConfig, LapsePolicy};
+use serl_envs::{Action, Obs};
 use serl_evolutions::Dataset;
 use std::path::Path;
 use toml::Table;
@@ -34,7 +35,8 @@ pub fn max_action(env_id: &str) -> Result<f32> {
 
 pub fn make(config: &Table, env_id: &str) -> Result<Box<dyn Agent>> {
     let cfg: LapseConfig = section(config, "lapse")?;
-    cfg.validate()?;
+    serl_algos::options::Options::validate(&cfg)
+        .map_err(|e| ZooError::Config(format!("[lapse] {e}")))?;
     Ok(Box::new(LapseAgent {
         pretrain: section(config, "pretrain")?,
         cfg,
@@ -74,8 +76,9 @@ impl Agent for LapseAgent {
         self.policy = Some(LapsePolicy::new(pi0, self.max_action));
         Ok(())
     }
-    fn act(&self, obs: &[f64]) -> Result<Vec<f32>> {
-        Ok(self.policy()?.act(obs)?)
+    fn act(&self, obs: &Obs) -> Result<Action> {
+        let a = self.policy()?.act(vector(obs, "lapse")?)?;
+        Ok(Action::Continuous(a))
     }
     fn adapt(&mut self, data: &Dataset, info: &StageInfo, progress: Progress) -> Result<Report> {
         let cfg = self.cfg.clone();
@@ -102,13 +105,14 @@ impl Agent for LapseAgent {
         }
         v
     }
-    fn act_variant(&self, variant: &str, obs: &[f64]) -> Result<Vec<f32>> {
-        let p = self.policy()?;
-        match variant {
-            "recon" => Ok(p.act_recon(obs)?),
-            "offline" => Ok(p.act_offline(obs)?),
-            v => Err(ZooError::Config(format!("lapse has no variant `{v}`"))),
-        }
+    fn act_variant(&self, variant: &str, obs: &Obs) -> Result<Action> {
+        let (p, v) = (self.policy()?, vector(obs, "lapse")?);
+        let a = match variant {
+            "recon" => p.act_recon(v)?,
+            "offline" => p.act_offline(v)?,
+            other => return Err(ZooError::Config(format!("lapse has no variant `{other}`"))),
+        };
+        Ok(Action::Continuous(a))
     }
     fn save(&self, dir: &Path) -> Result<()> {
         Ok(self.policy()?.save(dir)?)

@@ -1,26 +1,90 @@
-//! The built-in agents: Lapse (with its ablations as settings) and the Offline baseline, both on a
-//! Wocar-PPO π_0 ([`pretrain`]).
+//! The built-in methods: Lapse (with its ablations as settings) and the Offline baseline, both on
+//! a Wocar-PPO π_0 ([`pretrain`]). Each is registered with its declaration — typed config
+//! sections, ablation switches, per-stage columns and charts — the same way a third-party crate
+//! registers its own (examples/plugin_algo.rs).
 pub mod lapse;
 pub mod offline;
 pub mod pretrain;
 
+use crate::error::Result;
+use crate::method::{Ablation, Method, Section, StageChart};
 use crate::registry::Zoo;
+use pretrain::PretrainConfig;
 
-/// Registers the built-in algorithms (the entry point third-party crates copy: one
-/// `zoo.register(name, description, defaults_toml, factory)` per algorithm).
-pub fn register(zoo: &mut Zoo) {
-    zoo.register(
+/// `--no-robust`: π_0 by plain PPO instead of Wocar-PPO (both methods pretrain the same way).
+const NO_ROBUST: Ablation = Ablation {
+    flag: "no-robust",
+    help: "ablation: π_0 by plain PPO instead of Wocar-PPO",
+    value: None,
+    sets: &["pretrain.algo=\"ppo\""],
+};
+
+/// Lapse (paper §3) and its ablations (Figure 5, §4.4).
+pub fn lapse_method() -> Method {
+    Method::new(
         "lapse",
         "Lapse (paper §3): cGAN reconstruction + offline TD3+BC with β schedule and smoothing, κ-weighted recursive ensemble with pruning",
         include_str!("../../../configs/lapse.toml"),
         lapse::make,
     )
-    .expect("configs/lapse.toml is valid");
-    zoo.register(
+    .section(Section::of::<PretrainConfig>("pretrain"))
+    .section(Section::of::<serl_algos::lapse::LapseConfig>("lapse"))
+    .ablation(Ablation {
+        flag: "no-recon",
+        help: "ablation: no reconstruction path (κ = 0)",
+        value: None,
+        sets: &["lapse.no_recon=true"],
+    })
+    .ablation(Ablation {
+        flag: "no-offline",
+        help: "ablation: no offline policy (κ = 1)",
+        value: None,
+        sets: &["lapse.no_offline=true"],
+    })
+    .ablation(NO_ROBUST)
+    .ablation(Ablation {
+        flag: "fixed-kappa",
+        help: "ablation: a fixed κ in [0, 1] instead of Eq. 9",
+        value: Some("K"),
+        sets: &["lapse.fixed_kappa={}"],
+    })
+    .column("kappa", "κ_{n+1} of Eq. 9 (the reconstruction path's weight)")
+    .variant("recon", "π^recon_{n+1} = π_n ∘ g_n alone (Figure 4)")
+    .variant("offline", "π^off_{n+1} alone (Figure 4)")
+    .chart(StageChart {
+        file: "kappa.png",
+        title: "adaptive weight κ per stage",
+        y_label: "κ_n",
+        series: &[("kappa", "κ_n")],
+    })
+}
+
+/// The Offline baseline (paper B.3).
+pub fn offline_method() -> Method {
+    Method::new(
         "offline",
         "Offline baseline (paper B.3): TD3+BC alone on each D_n in the new observation space",
         include_str!("../../../configs/offline.toml"),
         offline::make,
     )
-    .expect("configs/offline.toml is valid");
+    .section(Section::of::<PretrainConfig>("pretrain"))
+    .section(Section::of::<serl_algos::backbones::td3_bc::Td3BcConfig>(
+        "offline",
+    ))
+    .ablation(NO_ROBUST)
+}
+
+/// Registers the built-in methods.
+pub fn register(zoo: &mut Zoo) -> Result<()> {
+    zoo.register(lapse_method())?;
+    zoo.register(offline_method())
+}
+
+impl Zoo {
+    /// The methods serl-bench ships.
+    pub fn builtin() -> Self {
+        let mut z = Self::new();
+        register(&mut z).expect("the shipped configs pass their schemas");
+        z
+    }
 }

@@ -2,12 +2,13 @@
 //! smoothing) trained on D_n's transitions in S_{n+1} alone becomes π_{n+1}.
 use super::lapse::max_action;
 use super::pretrain::PretrainConfig;
-use crate::agent::{Agent, Progress, Report, StageInfo};
+use crate::agent::{Agent, Progress, Report, StageInfo, vector};
 use crate::config::section;
 use crate::error::{Result, ZooError};
 use serl_algos::backbones::ppo::PpoPolicy;
 use serl_algos::backbones::td3_bc::{self, Td3BcConfig, Td3BcPolicy};
 use serl_algos::lapse::offline::transitions;
+use serl_envs::{Action, Obs};
 use serl_evolutions::Dataset;
 use std::path::Path;
 use toml::Table;
@@ -21,9 +22,12 @@ pub struct OfflineAgent {
 }
 
 pub fn make(config: &Table, env_id: &str) -> Result<Box<dyn Agent>> {
+    let td3: Td3BcConfig = section(config, "offline")?;
+    serl_algos::options::Options::validate(&td3)
+        .map_err(|e| ZooError::Config(format!("[offline] {e}")))?;
     Ok(Box::new(OfflineAgent {
         pretrain: section(config, "pretrain")?,
-        td3: section(config, "offline")?,
+        td3,
         pi0: None,
         current: None,
         max_action: max_action(env_id)?,
@@ -56,10 +60,11 @@ impl Agent for OfflineAgent {
         self.pi0 = Some(super::pretrain::load_pi0(dir, env_id)?);
         Ok(())
     }
-    fn act(&self, obs: &[f64]) -> Result<Vec<f32>> {
+    fn act(&self, obs: &Obs) -> Result<Action> {
+        let v = vector(obs, "offline")?;
         match (&self.current, &self.pi0) {
-            (Some(p), _) => Ok(p.act(obs)),
-            (None, Some(p)) => Ok(p.mean(obs)),
+            (Some(p), _) => Ok(Action::Continuous(p.act(v))),
+            (None, Some(p)) => Ok(Action::Continuous(p.mean(v))),
             _ => Err(ZooError::Config("offline: no policy yet".into())),
         }
     }

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use serl_algos::backbones::ppo::{self, PpoPolicy};
 use serl_algos::backbones::train_checkpoint::TrainCheckpoint;
 use serl_algos::backbones::wocar_ppo::{self, WocarConfig};
+use serl_algos::options::{OptionHelp, Options, check_positive};
 use serl_envs::Kwargs;
 use std::io::Write;
 use std::path::Path;
@@ -30,6 +31,46 @@ impl Default for PretrainConfig {
             num_minibatches: 32,
             update_epochs: 10,
         }
+    }
+}
+
+impl Options for PretrainConfig {
+    fn help() -> Vec<OptionHelp> {
+        vec![
+            OptionHelp::new(
+                "algo",
+                "string",
+                "`wocar-ppo` (the paper, Eq. 5) or `ppo` (--no-robust)",
+            ),
+            OptionHelp::new(
+                "steps",
+                "integer",
+                "environment steps of π_0's training in M_0",
+            ),
+            OptionHelp::new("num_steps", "integer", "steps per rollout"),
+            OptionHelp::new("num_minibatches", "integer", "minibatches per rollout"),
+            OptionHelp::new("update_epochs", "integer", "epochs over each rollout"),
+        ]
+    }
+    fn validate(&self) -> std::result::Result<(), String> {
+        if !matches!(self.algo.as_str(), "wocar-ppo" | "ppo") {
+            return Err(format!("algo `{}`: expected wocar-ppo or ppo", self.algo));
+        }
+        for (k, v) in [
+            ("steps", self.steps),
+            ("num_steps", self.num_steps),
+            ("num_minibatches", self.num_minibatches),
+            ("update_epochs", self.update_epochs),
+        ] {
+            check_positive(k, v)?;
+        }
+        if !self.num_steps.is_multiple_of(self.num_minibatches) || self.num_steps > self.steps {
+            return Err(format!(
+                "num_steps = {} must be a multiple of num_minibatches = {} and at most steps = {}",
+                self.num_steps, self.num_minibatches, self.steps
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -1,0 +1,228 @@
+//! The SERL protocol (paper §4.2, C.4, Alg. 3), resumable, for any registered method:
+//!
+//! pretrain π_0 in M_0 → evaluate J_0(π_0) → for n = 0..N−1: collect D_n with π_n acting
+//! deterministically on s_n during the overlap period (paired s_n, s_{n+1}; `trajectories`
+//! episodes) → `adapt` from D_n alone → evaluate π_{n+1} for `eval_episodes` episodes in M_{n+1}
+//! (and the agent's component policies) → next stage. The score is
+//! 100 · (1/N) Σ_{n=1..N} J_n(π_n) / J_0(π_0).
+//!
+//! Files: [`seed_run`] runs one seed's phases, [`run_state`] is its `state.json`, [`pi0_cache`]
+//! the shared π_0 cache, [`evaluation`] the episodes, [`results`] `results.json` and
+//! `stages.csv`. The runner knows no method: per-stage columns come from the method's
+//! declaration ([`crate::Method::columns`]), component policies from [`crate::Agent::variants`].
+//!
+//! Run folder: `config.toml` (the resolved config), `seed-S/state.json`, `seed-S/pi0/` (and
+//! `pi0-metrics.csv`, π_0's training curve), `seed-S/data-N.npz`, `seed-S/policy-stage-N/`, and
+//! `results.json` / `stages.csv` once the seeds finish. Starting a run again with the same
+//! folder resumes after the last completed phase; a folder made with another config is refused.
+pub mod evaluation;
+pub mod pi0_cache;
+pub mod results;
+pub mod run_state;
+pub mod seed_run;
+
+pub use results::{RESULTS_FORMAT, RunResults, load_results};
+pub use run_state::{Pi0Result, SeedState, StageResult};
+
+use crate::config::section;
+use crate::error::{Result, ZooError, io};
+use crate::registry::Zoo;
+use run_state::write_atomic;
+use serde::{Deserialize, Serialize};
+use serl_algos::options::{OptionHelp, Options};
+use serl_evolutions::{Schedule, StagedEnv};
+use std::path::PathBuf;
+use toml::Table;
+
+/// `[protocol]` of a run config (every method has it).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProtocolConfig {
+    /// Built-in schedule name or a TOML schedule file.
+    pub schedule: String,
+    /// Number of evolutions N to run (default: all of the schedule's).
+    pub stages: Option<usize>,
+    pub trajectories: usize,
+    pub eval_episodes: usize,
+}
+
+impl Default for ProtocolConfig {
+    fn default() -> Self {
+        Self {
+            schedule: "paper".into(),
+            stages: None,
+            trajectories: 10,
+            eval_episodes: 10,
+        }
+    }
+}
+
+impl Options for ProtocolConfig {
+    fn help() -> Vec<OptionHelp> {
+        vec![
+            OptionHelp::new(
+                "schedule",
+                "string",
+                "paper, paper-15, official or a TOML file",
+            ),
+            OptionHelp::new(
+                "stages",
+                "integer or unset",
+                "evolutions to run (unset: all)",
+            ),
+            OptionHelp::new(
+                "trajectories",
+                "integer",
+                "episodes of D_n per stage (1–100)",
+            ),
+            OptionHelp::new(
+                "eval_episodes",
+                "integer",
+                "episodes per evaluation of J_n (1–100)",
+            ),
+        ]
+    }
+    fn validate(&self) -> std::result::Result<(), String> {
+        // Reset seeds are spaced 100 apart per stage (data and evaluation never share one).
+        if !(1..=100).contains(&self.trajectories) || !(1..=100).contains(&self.eval_episodes) {
+            return Err("trajectories and eval_episodes must be between 1 and 100".into());
+        }
+        Ok(())
+    }
+}
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct RunSpec {
+    pub algo: String,
+    /// A label for reports (the algorithm and its ablation switches).
+    pub label: String,
+    /// Resolved env id (`Hopper-v5`).
+    pub env: String,
+    pub seeds: Vec<u64>,
+    pub preset: String,
+    /// The resolved config table.
+    pub config: Table,
+    pub out: PathBuf,
+    /// Where π_0 checkpoints are cached.
+    pub cache: PathBuf,
+}
+
+/// Progress events for the front end.
+pub enum Event<'a> {
+    /// A phase started (seed, phase name).
+    Phase { seed: u64, phase: &'a str },
+    /// Fraction done of the running phase, and of which part of it (as the agent names it).
+    Progress { part: &'a str, fraction: f64 },
+    /// A line worth printing.
+    Message(String),
+}
+
+/// The run folder's config file: the resolved table plus a `[run]` header.
+fn config_text(spec: &RunSpec) -> String {
+    let mut t = spec.config.clone();
+    let mut run = Table::new();
+    run.insert("algo".into(), spec.algo.clone().into());
+    run.insert("env".into(), spec.env.clone().into());
+    run.insert("preset".into(), spec.preset.clone().into());
+    t.insert("run".into(), toml::Value::Table(run));
+    toml::to_string(&t).expect("toml")
+}
+
+/// The env of stage `stage` for `seed`, executing continuous actions clipped to the action box
+/// (`ClipAction`, as the policies were trained; the one place the protocol clips).
+pub fn staged(spec: &RunSpec, schedule: &Schedule, stage: usize, seed: u64) -> Result<StagedEnv> {
+    let env = serl_envs::make(&spec.env)?;
+    let chain = schedule.build(env.as_ref(), seed)?;
+    let env: Box<dyn serl_envs::Env> = Box::new(serl_envs::wrappers::ClipAction::new(env));
+    Ok(StagedEnv::new(env, chain, stage, seed)?)
+}
+
+/// Checks `spec` before any work; returns the protocol section, schedule and stage count.
+fn prepare(zoo: &Zoo, spec: &RunSpec) -> Result<(ProtocolConfig, Schedule, usize)> {
+    let proto: ProtocolConfig = section(&spec.config, "protocol")?;
+    proto
+        .validate()
+        .map_err(|e| ZooError::Config(format!("[protocol] {e}")))?;
+    if spec.seeds.iter().any(|&s| s >= 1_000_000) {
+        return Err(ZooError::Config("seeds must be below 1,000,000".into()));
+    }
+    if spec.seeds.is_empty() {
+        return Err(ZooError::Config("no seeds to run".into()));
+    }
+    let method = zoo.get(&spec.algo)?;
+    crate::config::check(&spec.config, &method.sections, &spec.algo)?;
+    zoo.make(&spec.algo, &spec.config, &spec.env)?;
+    let probe = serl_envs::make(&spec.env)?;
+    let schedule = Schedule::named(&proto.schedule, probe.as_ref())?;
+    let n_total = schedule.build(probe.as_ref(), 0)?.len();
+    let n_stages = proto.stages.unwrap_or(n_total);
+    if n_stages == 0 || n_stages > n_total {
+        return Err(ZooError::Config(format!(
+            "[protocol] stages = {n_stages}: the schedule `{}` has {n_total} evolutions",
+            proto.schedule
+        )));
+    }
+    Ok((proto, schedule, n_stages))
+}
+
+/// Writes the run folder's config.toml, or checks that an existing one matches.
+fn open_folder(spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<()> {
+    std::fs::create_dir_all(&spec.out).map_err(io(format!("creating {}", spec.out.display())))?;
+    let cfg_path = spec.out.join("config.toml");
+    let text = config_text(spec);
+    match std::fs::read_to_string(&cfg_path) {
+        Ok(old) if old != text => Err(ZooError::RunFolder {
+            path: spec.out.display().to_string(),
+            message: "it holds a run made with another config (see its config.toml); \
+                      resume it with the same options or use a fresh --out"
+                .into(),
+        }),
+        Ok(_) => {
+            ui(Event::Message(format!(
+                "resuming the run in {}",
+                spec.out.display()
+            )));
+            Ok(())
+        }
+        Err(_) => write_atomic(&cfg_path, &text),
+    }
+}
+
+/// Runs (or resumes) the protocol for every seed of `spec`; `ui` sees progress.
+pub fn run(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<RunResults> {
+    let (proto, schedule, n_stages) = prepare(zoo, spec)?;
+    open_folder(spec, ui)?;
+    let method = zoo.get(&spec.algo)?;
+    let columns: Vec<&'static str> = method.columns.iter().map(|c| c.key).collect();
+    let variants: Vec<&'static str> = method.variants.iter().map(|v| v.name).collect();
+    let mut seeds = Vec::new();
+    for &seed in &spec.seeds {
+        let agent = zoo.make(&spec.algo, &spec.config, &spec.env)?;
+        let mut one = seed_run::SeedRun::open(spec, &proto, &schedule, seed, agent)?;
+        one.columns = columns.clone();
+        seeds.push(one.run(n_stages, ui)?);
+    }
+    let results = RunResults::new(
+        [
+            &spec.algo,
+            &spec.label,
+            &spec.env,
+            &spec.preset,
+            &proto.schedule,
+        ],
+        seeds,
+    );
+    results.write(&spec.out, &columns, &variants)?;
+    Ok(results)
+}
+
+/// The default π_0 cache: `$SERL_BENCH_CACHE`, else `~/.cache/serl-bench/pi0`.
+pub fn default_cache() -> PathBuf {
+    if let Ok(p) = std::env::var("SERL_BENCH_CACHE") {
+        return PathBuf::from(p);
+    }
+    std::env::var("HOME")
+        .map(|h| PathBuf::from(h).join(".cache/serl-bench/pi0"))
+        .unwrap_or_else(|_| PathBuf::from(".serl-bench-cache/pi0"))
+}

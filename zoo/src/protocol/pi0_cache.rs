@@ -1,0 +1,76 @@
+//! The π_0 cache: pretrained policies under `cache/<env>-<key>-s<seed>/`, keyed by the env, the
+//! seed and a hash (FNV-1a) of the agent's resolved pretraining config
+//! ([`crate::Agent::pretrain_key`]), so that every method and ablation with equal pretraining
+//! reuses one π_0. An entry is complete when its `done` file exists; it is written under a name
+//! of this process and renamed into place, so that a run never reads a half-written entry.
+use crate::agent::{Agent, Report};
+use crate::config::fnv1a;
+use crate::error::{Result, io};
+use crate::protocol::{Event, RunSpec};
+use std::path::{Path, PathBuf};
+
+/// The cache entry of `agent`'s π_0 for `spec.env` and `seed`.
+pub fn entry(spec: &RunSpec, agent: &dyn Agent, seed: u64) -> (String, PathBuf) {
+    let key = format!("{}-{:016x}-s{seed}", spec.env, fnv1a(&agent.pretrain_key()));
+    let dir = spec.cache.join(&key);
+    (key, dir)
+}
+
+/// Loads π_0 into `agent` from the cache, or pretrains it (resuming a pretraining cut short in
+/// `seed_dir/pi0-train`) and fills the cache. Returns the pretraining's report (empty from the
+/// cache) and whether it came from the cache.
+pub fn obtain(
+    spec: &RunSpec,
+    agent: &mut dyn Agent,
+    seed: u64,
+    seed_dir: &Path,
+    ui: &mut dyn FnMut(Event),
+) -> Result<(Report, bool)> {
+    let (key, cache_dir) = entry(spec, agent, seed);
+    let train_dir = seed_dir.join("pi0-train");
+    if cache_dir.join("done").is_file() {
+        // A pretraining of this seed cut short before another run filled the cache.
+        let _ = std::fs::remove_dir_all(&train_dir);
+        agent.load_pretrained(&cache_dir, &spec.env)?;
+        ui(Event::Message(format!(
+            "seed {seed}: π_0 from the cache {}",
+            cache_dir.display()
+        )));
+        return Ok((Report::new(), true));
+    }
+    // Trained in the run folder (an interrupted pretraining resumes from its checkpoint there),
+    // then written under a name of this process and renamed into the cache unless another run
+    // filled the entry meanwhile (runs of several methods may pretrain in parallel).
+    let rep = agent.pretrain(&spec.env, seed, &train_dir, &mut |part, f| {
+        ui(Event::Progress { part, fraction: f })
+    })?;
+    let tmp = spec
+        .cache
+        .join(format!("{key}.partial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    agent.save_pretrained(&tmp)?;
+    if train_dir.join("metrics.csv").is_file() {
+        std::fs::copy(train_dir.join("metrics.csv"), tmp.join("metrics.csv"))
+            .map_err(io("writing the π_0 cache"))?;
+    }
+    std::fs::write(tmp.join("done"), agent.pretrain_key()).map_err(io("writing the π_0 cache"))?;
+    if cache_dir.join("done").is_file() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    } else {
+        let _ = std::fs::remove_dir_all(&cache_dir);
+        std::fs::rename(&tmp, &cache_dir).map_err(io("filling the π_0 cache"))?;
+    }
+    let _ = std::fs::remove_dir_all(&train_dir);
+    Ok((rep, false))
+}
+
+/// Copies π_0's training curve from its cache entry into the seed folder (`pi0-metrics.csv`).
+pub fn copy_curve(spec: &RunSpec, agent: &dyn Agent, seed: u64, seed_dir: &Path) {
+    let (_, cache_dir) = entry(spec, agent, seed);
+    if cache_dir.join("metrics.csv").is_file() {
+        let _ = std::fs::copy(
+            cache_dir.join("metrics.csv"),
+            seed_dir.join("pi0-metrics.csv"),
+        );
+    }
+}
