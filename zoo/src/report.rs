@@ -104,3 +104,84 @@ pub fn score_table(dirs: &[PathBuf]) -> Result<ScoreTable> {
     }
     Ok(t)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::protocol::SeedState;
+
+    fn run(env: &str, label: &str, scores: &[(u64, f64)]) -> RunResults {
+        let seeds = scores
+            .iter()
+            .map(|&(seed, s)| SeedState {
+                seed,
+                score: Some(s),
+                ..SeedState::default()
+            })
+            .collect();
+        RunResults::new([label, label, env, "paper", "paper"], seeds)
+    }
+
+    #[test]
+    fn mean_and_population_std_per_cell() {
+        let mut t = ScoreTable::default();
+        t.add(
+            Path::new("a"),
+            &run("Hopper-v5", "lapse", &[(0, 80.0), (1, 90.0)]),
+        )
+        .unwrap();
+        t.add(Path::new("b"), &run("Hopper-v5", "lapse", &[(2, 100.0)]))
+            .unwrap();
+        t.add(Path::new("c"), &run("Hopper-v5", "offline", &[(0, 10.0)]))
+            .unwrap();
+        t.add(Path::new("d"), &run("Ant-v5", "offline", &[(0, 5.0)]))
+            .unwrap();
+        // (80, 90, 100): mean 90, population std sqrt(200/3) = 8.1650.
+        let (m, s, n) = t.stat("Hopper-v5", "lapse").unwrap();
+        assert_eq!((m, n), (90.0, 3));
+        assert!((s - (200.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert_eq!(
+            t.markdown(),
+            "| Task | lapse | offline |\n|---|---|---|\n\
+             | Hopper-v5 | 90.00 ± 8.16 (n=3) | 10.00 ± 0.00 (n=1) |\n\
+             | Ant-v5 | — | 5.00 ± 0.00 (n=1) |\n"
+        );
+    }
+
+    #[test]
+    fn a_seed_in_two_folders_is_counted_once_or_refused() {
+        let mut t = ScoreTable::default();
+        t.add(
+            Path::new("runs/a"),
+            &run("Hopper-v5", "lapse", &[(0, 80.0), (1, 90.0)]),
+        )
+        .unwrap();
+        // A copy of seed 0 with the same score: merged and said.
+        t.add(
+            Path::new("runs/b"),
+            &run("Hopper-v5", "lapse", &[(0, 80.0), (2, 70.0)]),
+        )
+        .unwrap();
+        assert_eq!(t.stat("Hopper-v5", "lapse").unwrap().2, 3);
+        assert_eq!(t.merged.len(), 1);
+        assert!(t.merged[0].contains("seed 0") && t.merged[0].contains("runs/a"));
+        // A re-run of seed 1 with another score: refused, naming both folders.
+        let e = t
+            .add(
+                Path::new("runs/c"),
+                &run("Hopper-v5", "lapse", &[(1, 91.0)]),
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("seed 1") && e.contains("runs/a") && e.contains("runs/c"),
+            "{e}"
+        );
+        // The same seed under another label or task is another cell.
+        t.add(
+            Path::new("runs/d"),
+            &run("Hopper-v5", "offline", &[(1, 5.0)]),
+        )
+        .unwrap();
+    }
+}
