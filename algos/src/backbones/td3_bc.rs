@@ -215,6 +215,17 @@ fn t2(v: Vec<f32>, r: usize, c: usize, d: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v, [r, c]), d)
 }
 
+/// The policy-smoothing term of Eq. 41, E_s max_k ‖π(s) − π(s + δ_k)‖², from the actions:
+/// `clean` [batch, act_dim] holds π(s) for each state, `perturbed` [batch, K, act_dim] holds
+/// π(s + δ_k) for its K perturbations; the result is a one-element tensor (differentiable).
+pub fn smoothing_term(clean: Tensor<2>, perturbed: Tensor<3>) -> Tensor<1> {
+    (perturbed - clean.unsqueeze_dim::<3>(1))
+        .powi_scalar(2)
+        .sum_dim(2)
+        .max_dim(1)
+        .mean()
+}
+
 /// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
 pub fn train(
     data: &Transitions,
@@ -380,9 +391,9 @@ pub fn train(
                 // Rows (i, k): state i perturbed by δ_k.
                 let tiled = sub.clone().unsqueeze_dim::<3>(1).repeat_dim(1, k);
                 let pert = tiled + t2(delta, k, od, &dev).unsqueeze_dim::<3>(0);
-                let pi_s = squash(actor.forward(sub)).unsqueeze_dim::<3>(1);
+                let pi_s = squash(actor.forward(sub));
                 let pi_p = squash(actor.forward(pert.reshape([bs * k, od]))).reshape([bs, k, ad]);
-                let smooth = (pi_p - pi_s).powi_scalar(2).sum_dim(2).max_dim(1).mean();
+                let smooth = smoothing_term(pi_s, pi_p);
                 last.smoothing_loss = smooth.clone().into_scalar::<f32>();
                 actor_loss = actor_loss + smooth * cfg.smoothing_weight;
             }

@@ -67,59 +67,30 @@ impl LapsePolicy {
         self.stages.push(stage);
     }
 
-    /// The occupancy weights c_i of appendix D.3 (Eq. 43): π_0's Π_{j≥1} κ_j and π^off_i's
-    /// (1 − κ_i) Π_{j>i} κ_j, whatever was pruned before.
+    /// The occupancy weights c_i of appendix D.3 (Eq. 43) of this ensemble's κ's, whatever was
+    /// pruned before (see [`occupancy_weights`]).
     pub fn occupancy(&self) -> Vec<f64> {
-        let n = self.stages.len();
-        let mut w = vec![0.0; n + 1];
-        let mut tail = 1.0; // Π_{j>i} κ_j
-        for i in (0..=n).rev() {
-            w[i] = if i == 0 {
-                tail
-            } else {
-                (1.0 - self.stages[i - 1].kappa) * tail
-            };
-            if i > 0 {
-                tail *= self.stages[i - 1].kappa;
-            }
-        }
-        w
+        let kappas: Vec<f64> = self.stages.iter().map(|s| s.kappa).collect();
+        occupancy_weights(&kappas)
     }
 
     /// The occupancy weights of the live members (zero for pruned ones).
     pub fn raw_weights(&self) -> Vec<f64> {
-        self.occupancy()
-            .iter()
-            .zip(&self.alive)
-            .map(|(w, a)| if *a { *w } else { 0.0 })
-            .collect()
+        live_weights(&self.occupancy(), &self.alive)
     }
 
-    /// Normalised weights of the live members.
+    /// Normalised weights of the live members (see [`normalised`]).
     pub fn weights(&self) -> Vec<f64> {
-        let w = self.raw_weights();
-        let total: f64 = w.iter().sum();
-        if total > 0.0 {
-            w.iter().map(|x| x / total).collect()
-        } else {
-            w
-        }
+        normalised(&self.raw_weights())
     }
 
     /// Alg. 4: drop members whose occupancy weight c_i is below `threshold` (keeping at least the
-    /// heaviest live one); the live members' weights are renormalised when acting. Frees the
+    /// heaviest live one, see [`surviving`]); the live members' weights are renormalised when
+    /// acting. Frees the
     /// networks nobody needs: neither a live member nor the newest stage's π^recon and π^off,
     /// which stay evaluable until the next stage (Figure 4).
     pub fn prune(&mut self, threshold: f64) {
-        let c = self.occupancy();
-        let best = (0..c.len())
-            .filter(|&i| self.alive[i])
-            .max_by(|&a, &b| c[a].total_cmp(&c[b]));
-        for (i, ci) in c.iter().enumerate() {
-            if self.alive[i] && (*ci < threshold || *ci <= 0.0) && Some(i) != best {
-                self.alive[i] = false;
-            }
-        }
+        self.alive = surviving(&self.occupancy(), &self.alive, threshold);
         let newest = self.alive.len() - 1;
         let recon_w = self
             .stages
@@ -381,6 +352,58 @@ impl LapsePolicy {
         p.alive = alive;
         Ok(p)
     }
+}
+
+/// The occupancy weights c_i of appendix D.3 (Eq. 43) of an ensemble built with κ_1..κ_N
+/// (`kappas[i − 1]` = κ_i): π_0's c_0 = Π_{j≥1} κ_j and π^off_i's c_i = (1 − κ_i) Π_{j>i} κ_j.
+/// They sum to 1.
+pub fn occupancy_weights(kappas: &[f64]) -> Vec<f64> {
+    let n = kappas.len();
+    let mut w = vec![0.0; n + 1];
+    let mut tail = 1.0; // Π_{j>i} κ_j
+    for i in (0..=n).rev() {
+        w[i] = if i == 0 {
+            tail
+        } else {
+            (1.0 - kappas[i - 1]) * tail
+        };
+        if i > 0 {
+            tail *= kappas[i - 1];
+        }
+    }
+    w
+}
+
+/// The weights `c` of the live members, zero for the pruned ones.
+pub fn live_weights(c: &[f64], alive: &[bool]) -> Vec<f64> {
+    c.iter()
+        .zip(alive)
+        .map(|(w, a)| if *a { *w } else { 0.0 })
+        .collect()
+}
+
+/// `w` divided by its sum (unchanged when the sum is not positive).
+pub fn normalised(w: &[f64]) -> Vec<f64> {
+    let total: f64 = w.iter().sum();
+    if total > 0.0 {
+        w.iter().map(|x| x / total).collect()
+    } else {
+        w.to_vec()
+    }
+}
+
+/// Alg. 4's rule: the members still alive after pruning at `threshold` with occupancy weights
+/// `c` — a live member stays unless c_i < threshold or c_i ≤ 0, except the heaviest live member,
+/// which always stays (so the ensemble never empties); pruned members stay pruned.
+pub fn surviving(c: &[f64], alive: &[bool], threshold: f64) -> Vec<bool> {
+    let best = (0..c.len())
+        .filter(|&i| alive[i])
+        .max_by(|&a, &b| c[a].total_cmp(&c[b]));
+    c.iter()
+        .zip(alive)
+        .enumerate()
+        .map(|(i, (ci, a))| *a && !((*ci < threshold || *ci <= 0.0) && Some(i) != best))
+        .collect()
 }
 
 const FORMAT: &str = "serl-bench/lapse-ensemble/1";
