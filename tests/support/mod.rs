@@ -1,0 +1,55 @@
+//! Helpers shared by the tests that drive the `serl-bench` binary through quick protocol runs and
+//! read what they wrote (results.json, state.json). Each test binary uses a part of them.
+#![allow(dead_code)]
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_serl-bench"))
+}
+
+/// A fresh, empty folder under the system temp dir (outside the workspace), unique per process.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("serl-bench-pin-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// `serl-bench --algo ALGO --env hopper --preset quick --out OUT --cache CACHE EXTRA…`.
+pub fn quick(algo: &str, out: &Path, cache: &Path, extra: &[&str]) -> Output {
+    bin()
+        .args(["--algo", algo, "--env", "hopper", "--preset", "quick"])
+        .arg("--out")
+        .arg(out)
+        .arg("--cache")
+        .arg(cache)
+        .args(extra)
+        .output()
+        .expect("serl-bench starts")
+}
+
+/// Panics with the run's output unless it succeeded.
+pub fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "stdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+pub fn read_json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+pub fn num(v: &Value, what: &str) -> f64 {
+    v.as_f64()
+        .unwrap_or_else(|| panic!("{what} is not a number: {v}"))
+}
+
+/// The stage entries of seed entry `seed` of a results.json.
+pub fn stages(seed: &Value) -> &Vec<Value> {
+    seed["stages"].as_array().expect("a stages array")
+}
