@@ -1,7 +1,10 @@
 //! Gymnasium parity (EnvPool-style alignment test): replays the reference traces made by
 //! `tools/make_parity_traces.py` with gymnasium 1.4.0 + mujoco 3.17.0 through the code path of
-//! `serl-bench env trace`, and requires obs and reward within 1e-6 relative error and equal
-//! `terminated`/`truncated` at every step, for all four tasks.
+//! `serl-bench env trace`, and requires the reset observation, every step's observation and reward
+//! to be bit-for-bit Gymnasium's (f64 `==` on the traces' values, which Python wrote as round-trip
+//! decimals and serde_json's `float_roundtrip` reads back exactly) and equal
+//! `terminated`/`truncated` at every step, for all four tasks. Every differing value is reported
+//! with both numbers and their distance in ulps.
 use serde_json::Value;
 use serl_envs::{KwValue, Kwargs, make_with, trace};
 use std::path::PathBuf;
@@ -44,12 +47,27 @@ fn kwargs(v: &Value) -> Kwargs {
     kw
 }
 
-/// Relative error with a floor of 1e-12 on the scale, so that exact zeros compare sanely.
-fn rel(a: f64, b: f64) -> f64 {
+/// Distance in units in the last place between two finite f64 of the same sign (0 = bit-equal).
+fn ulps(a: f64, b: f64) -> u64 {
     if a == b {
-        0.0
-    } else {
-        (a - b).abs() / b.abs().max(1e-12)
+        return 0;
+    }
+    let key = |x: f64| {
+        let i = x.to_bits() as i64;
+        if i < 0 { i64::MIN - i } else { i }
+    };
+    key(a).abs_diff(key(b))
+}
+
+/// Records a mismatch unless `got` equals `want` exactly (f64 `==`: bit-equal, up to the sign of
+/// a zero).
+fn same(got: f64, want: f64, what: &str, bad: &mut Vec<String>) {
+    if got != want {
+        bad.push(format!(
+            "{what}: {got:e} vs gymnasium {want:e} (difference {:e}, {} ulps)",
+            got - want,
+            ulps(got, want)
+        ));
     }
 }
 
@@ -58,6 +76,7 @@ fn every_task_matches_gymnasium_step_by_step() {
     let all = fixtures();
     let mut envs_seen = std::collections::BTreeSet::new();
     let mut terminating = std::collections::BTreeSet::new();
+    let mut bad = Vec::new();
     for (name, fx) in &all {
         let id = fx["env"].as_str().unwrap();
         envs_seen.insert(id.to_string());
@@ -73,29 +92,24 @@ fn every_task_matches_gymnasium_step_by_step() {
             trace::run(env.as_mut(), &state, &actions, fx["seed"].as_u64().unwrap()).unwrap();
         let expected = fx["steps"].as_array().unwrap();
         assert_eq!(steps.len(), expected.len(), "{name}: number of steps");
-        let mut worst: f64 = 0.0;
-        for (a, b) in obs0.iter().zip(floats(&fx["obs0"])) {
-            worst = worst.max(rel(*a, b));
+        let before = bad.len();
+        let want_obs0 = floats(&fx["obs0"]);
+        assert_eq!(obs0.len(), want_obs0.len(), "{name}: reset obs size");
+        for (i, (a, b)) in obs0.iter().zip(&want_obs0).enumerate() {
+            same(*a, *b, &format!("{name} reset obs[{i}]"), &mut bad);
         }
         for (t, (got, want)) in steps.iter().zip(expected).enumerate() {
             let want_obs = floats(&want["obs"]);
             assert_eq!(got.obs.len(), want_obs.len(), "{name} step {t}: obs size");
             for (i, (a, b)) in got.obs.iter().zip(&want_obs).enumerate() {
-                let e = rel(*a, *b);
-                assert!(
-                    e <= 1e-6,
-                    "{name} step {t} obs[{i}]: {a} vs gymnasium {b} (rel err {e:e})"
-                );
-                worst = worst.max(e);
+                same(*a, *b, &format!("{name} step {t} obs[{i}]"), &mut bad);
             }
-            let r = want["reward"].as_f64().unwrap();
-            let e = rel(got.reward, r);
-            assert!(
-                e <= 1e-6,
-                "{name} step {t} reward: {} vs gymnasium {r} (rel err {e:e})",
-                got.reward
+            same(
+                got.reward,
+                want["reward"].as_f64().unwrap(),
+                &format!("{name} step {t} reward"),
+                &mut bad,
             );
-            worst = worst.max(e);
             assert_eq!(
                 got.terminated,
                 want["terminated"].as_bool().unwrap(),
@@ -111,10 +125,17 @@ fn every_task_matches_gymnasium_step_by_step() {
             }
         }
         println!(
-            "{name}: {} steps, worst relative error {worst:e}",
-            steps.len()
+            "{name}: {} steps, {} values differ",
+            steps.len(),
+            bad.len() - before
         );
     }
+    assert!(
+        bad.is_empty(),
+        "{} values are not bit-exact (the first 100):\n{}",
+        bad.len(),
+        bad[..bad.len().min(100)].join("\n")
+    );
     for id in ["Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5"] {
         assert!(envs_seen.contains(id), "no parity fixture for {id}");
     }
