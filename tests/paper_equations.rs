@@ -3,14 +3,15 @@
 //!
 //! - Eq. 9 (§3.3): κ_{n+1} = min(J_n/J_0, 1) · D(π^off) / (D(π^recon) + D(π^off)), with the
 //!   divergences `kl` (Σ_j (a_j − μ_j)² / (2σ_j²) per row) and `action-mse` (mean over the action
-//!   dimensions), the ratio clamped to [0, 1] and an even split when D(π^recon) + D(π^off) is zero
-//!   or not finite — `serl_algos::lapse::kappa`;
+//!   dimensions), the ratio clamped to [0, 1] (the paper writes the bare ratio; the clamp keeps κ a
+//!   weight) and an even split when D(π^recon) + D(π^off) is zero or not finite —
+//!   `serl_algos::lapse::kappa`;
 //! - Eq. 6–7 (§3.2): β_{n+1} = β_max (1 − e^{−τ n}) with Table 3's β_max = 2.5, τ = 0.5 —
 //!   `serl_algos::lapse::offline::beta`;
 //! - Eq. 43 and Alg. 4 (appendix D.3): the occupancy weights c_0 = Π_j κ_j,
 //!   c_i = (1 − κ_i) Π_{j>i} κ_j of the recursive ensemble, pruning below the 0.2 threshold and
 //!   renormalising — `serl_algos::lapse::ensemble`;
-//! - Eq. 41 (appendix C.2): the policy-smoothing term E_s max_k ‖π(s) − π(s + δ_k)‖² of π^off's
+//! - Eq. 41 (appendix C.3): the policy-smoothing term E_s max_k ‖π(s) − π(s + δ_k)‖² of π^off's
 //!   actor loss — `serl_algos::backbones::td3_bc::smoothing_term`.
 //!
 //! The paper is "Learning to Reuse Policies in State Evolvable Environments" (Lapse).

@@ -1,14 +1,14 @@
 //! The paper's equations recomputed by hand from the files a quick protocol run writes (Lapse on
 //! Hopper-v5, seeds 0, 1, 2, two stages, pruning off so that every ensemble member stays):
 //!
-//! - the normalised score (§4.2): 100 · (1/N) Σ_{n=1..N} J_n(π_n)/J_0(π_0) per seed, and its
+//! - the normalised score (§4.2, "Overall Adaptation Performance"; Table 1): 100 · (1/N) Σ_{n=1..N} J_n(π_n)/J_0(π_0) per seed, and its
 //!   population mean and standard deviation over the seeds (`score_mean`, `score_std`);
 //! - Eq. 9 (§3.3): each κ_{n+1} from the reported divergences and J's,
 //!   min(J_n/J_0, 1) · D_off / (D_recon + D_off), with J_n/J_0 = 1 for the first adaptation;
 //! - Eq. 6–7 (§3.2): the reported β_1 = 0 and β_2 = 2.5 (1 − e^{−0.5}) = 0.98367;
 //! - Eq. 8 (§3.3): the saved ensembles act as κ_{n+1} · π^recon_{n+1}(s) + (1 − κ_{n+1}) ·
 //!   π^off_{n+1}(s), recursively (π^recon_2 = π_1 ∘ g_1), and their member weights are Eq. 43's
-//!   c = (κ_1 κ_2, (1 − κ_1) κ_2, 1 − κ_2).
+//!   c = (κ_1 κ_2, (1 − κ_1) κ_2, 1 − κ_2) (appendix D.3).
 mod support;
 
 use serde_json::Value;
