@@ -5,11 +5,13 @@
 //! data collection), sentinel numbers are written into the phases that stay recorded (π_0's and
 //! stage 1's `wall_s`, stage 1's `data_return`), and the run is started again: the sentinels
 //! must survive (a restart would have measured them again) and the redone phases must give the
-//! first run's numbers exactly.
+//! first run's numbers exactly. Likewise a π_0 pretraining killed after its first training
+//! checkpoint: the rerun's training curve starts with the killed run's own rows, wall-clock
+//! `charts/SPS` included, which a restart would have measured again.
 mod support;
 
 use serde_json::{Value, json};
-use support::{num, ok, quick, read_json, scratch, stages};
+use support::{bin, num, ok, quick, read_json, scratch, stages};
 
 const PI0_WALL: f64 = 424_242.5;
 const STAGE1_WALL: f64 = 31_337.25;
@@ -82,6 +84,72 @@ fn a_rerun_resumes_after_the_last_recorded_phase() {
     let csv = std::fs::read_to_string(out.join("stages.csv")).unwrap();
     assert!(csv.contains("31337.25"), "{csv}");
     println!("resume test {:.1} s", t0.elapsed().as_secs_f64());
+    let _ = std::fs::remove_dir_all(out);
+    let _ = std::fs::remove_dir_all(cache);
+}
+
+/// The data rows of a training curve (metrics.csv); a last line cut short by a kill is dropped.
+fn csv_rows(text: &str) -> Vec<String> {
+    let width = text.lines().next().map_or(0, |h| h.split(',').count());
+    text.lines()
+        .skip(1)
+        .filter(|l| l.split(',').count() == width)
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn a_killed_pretraining_resumes_from_its_checkpoint() {
+    let t0 = std::time::Instant::now();
+    let (out, cache) = (scratch("resume-pi0"), scratch("resume-pi0-cache"));
+    let args = ["--seeds", "0", "--stages", "1"];
+    let mut child = bin()
+        .args(["--algo", "lapse", "--env", "hopper", "--preset", "quick"])
+        .arg("--out")
+        .arg(&out)
+        .arg("--cache")
+        .arg(&cache)
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let train = out.join("seed-0/pi0-train");
+    let ck = train.join("checkpoint/state/state.json");
+    let waited = std::time::Instant::now();
+    while !ck.is_file() && waited.elapsed().as_secs() < 300 {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(ck.is_file(), "no training checkpoint appeared");
+    let killed = csv_rows(&std::fs::read_to_string(train.join("metrics.csv")).unwrap());
+    assert!(!killed.is_empty());
+
+    let o = quick("lapse", &out, &cache, &args);
+    ok(&o);
+    let curve = csv_rows(&std::fs::read_to_string(out.join("seed-0/pi0-metrics.csv")).unwrap());
+    // Leading rows identical to the killed run's, SPS (measured wall-clock speed) included.
+    let kept = curve
+        .iter()
+        .zip(&killed)
+        .take_while(|(a, b)| a == b)
+        .count();
+    assert!(
+        kept >= 1,
+        "the rerun's first training row differs from the killed run's (a restart?):\n{}\nvs\n{}",
+        curve[0],
+        killed[0]
+    );
+    assert!(
+        curve.len() > kept,
+        "nothing was trained after the checkpoint"
+    );
+    println!(
+        "{kept} of {} training rows are the killed run's; {:.1} s",
+        curve.len(),
+        t0.elapsed().as_secs_f64()
+    );
     let _ = std::fs::remove_dir_all(out);
     let _ = std::fs::remove_dir_all(cache);
 }
