@@ -86,9 +86,8 @@ impl LapsePolicy {
 
     /// Alg. 4: drop members whose occupancy weight c_i is below `threshold` (keeping at least the
     /// heaviest live one, see [`surviving`]); the live members' weights are renormalised when
-    /// acting. Frees the
-    /// networks nobody needs: neither a live member nor the newest stage's π^recon and π^off,
-    /// which stay evaluable until the next stage (Figure 4).
+    /// acting. Frees the networks nobody needs: neither a live member nor the newest stage's
+    /// π^recon and π^off, which stay evaluable until the next stage (Figure 4).
     pub fn prune(&mut self, threshold: f64) {
         self.alive = surviving(&self.occupancy(), &self.alive, threshold);
         let newest = self.alive.len() - 1;
@@ -394,9 +393,10 @@ pub fn normalised(w: &[f64]) -> Vec<f64> {
 
 /// Alg. 4's rule: the members still alive after pruning at `threshold` with occupancy weights
 /// `c` — a live member stays unless c_i < threshold or c_i ≤ 0, except the heaviest live member,
-/// which always stays (so the ensemble never empties); pruned members stay pruned.
+/// which always stays (so the ensemble never empties); pruned members stay pruned. `c` and
+/// `alive` hold one entry per member (the result is as long as the shorter).
 pub fn surviving(c: &[f64], alive: &[bool], threshold: f64) -> Vec<bool> {
-    let best = (0..c.len())
+    let best = (0..c.len().min(alive.len()))
         .filter(|&i| alive[i])
         .max_by(|&a, &b| c[a].total_cmp(&c[b]));
     c.iter()
