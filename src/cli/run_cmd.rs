@@ -187,11 +187,9 @@ fn per_stage(
             .filter_map(|s| f(k, s))
             .filter(|x| x.is_finite())
             .collect();
-        if v.is_empty() {
+        let Some((m, sd)) = plot::mean_std(&v) else {
             continue;
-        }
-        let m = v.iter().sum::<f64>() / v.len() as f64;
-        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+        };
         pts.push((k as f64, m));
         band.push((k as f64, m - sd, m + sd));
     }
