@@ -1,10 +1,26 @@
 //! Learning backbones, one file each, readable top to bottom (CleanRL's style).
 //!
-//! - [`ppo`]: PPO for continuous actions (Schulman et al. 2017), CleanRL/Wocar settings;
-//! - [`wocar_ppo`]: Wocar-PPO (Liang et al. 2022), worst-case-aware robust PPO — Lapse's π_0;
+//! - [`ppo`]: PPO for continuous actions (Schulman et al. 2017), CleanRL/Wocar settings: the loop,
+//!   generic over its hooks;
+//! - [`ppo_hooks`]: the loop's hook points ([`ppo_hooks::PpoHooks`]: per-rollout work, advantage
+//!   shaping, extra loss terms, log columns, the extension's checkpointed state) and plain PPO's
+//!   no-op [`ppo_hooks::PlainPpo`];
+//! - [`wocar_ppo`]: Wocar-PPO (Liang et al. 2022), worst-case-aware robust PPO — Lapse's π_0 —
+//!   as an implementation of those hooks;
+//! - [`ppo_log`]: PPO's per-iteration log row (`metrics.csv`, checkpoints);
 //! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021);
-//! - [`train_checkpoint`]: bit-exact resume of interrupted PPO / Wocar-PPO runs.
+//! - [`train_checkpoint`]: bit-exact resume of interrupted runs: the folder layout, atomic saves and
+//!   the action record, and the [`train_checkpoint::Checkpointable`] trait a trainer implements
+//!   (PPO's loop does).
+//!
+//! The imports run one way (SB3's `OnPolicyAlgorithm` and Tianshou's PPO-on-A2C shape: the base
+//! never imports its extension): `train_checkpoint` and `ppo_log` import no backbone;
+//! `ppo_hooks` imports those two; `ppo` imports `ppo_hooks`, `ppo_log` and `train_checkpoint`;
+//! `wocar_ppo` imports `ppo`, `ppo_hooks` and `train_checkpoint`. π_0 training over these backbones (metrics file,
+//! checkpoint folder, backbone choice) is [`crate::pi0`].
 pub mod ppo;
+pub mod ppo_hooks;
+pub mod ppo_log;
 pub mod td3_bc;
 pub mod train_checkpoint;
 pub mod wocar_ppo;

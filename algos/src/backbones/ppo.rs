@@ -17,16 +17,17 @@
 //! Two differences from CleanRL, both stated: burn clips the gradient norm per parameter tensor,
 //! CleanRL over all parameters jointly; and an episode's end, terminated or truncated, stops
 //! bootstrapping in GAE as in CleanRL (`next_done`).
-use super::train_checkpoint::{self, RngState, TrainCheckpoint};
-use super::wocar_ppo::{QBatch, WocarConfig, WocarState};
+use super::ppo_hooks::{Minibatch, PlainPpo, PpoHooks, Rollout};
+pub use super::ppo_log::PpoLogRow;
+use super::train_checkpoint::{self, Checkpointable, RngState, Saved, SavedParts, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::{
     Activation, Mlp, MlpConfig, device, load_mlp, load_optimizer, load_policy_dir, save_mlp,
     save_optimizer, save_policy_dir,
 };
 use burn::grad_clipping::GradientClippingConfig;
-use burn::module::{Module, Param};
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::module::{Module, Param, ParamId};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -98,6 +99,34 @@ pub struct ActorCritic {
     pub actor: Mlp,
     pub critic: Mlp,
     pub log_std: Param<Tensor<1>>,
+}
+
+impl ActorCritic {
+    /// Parameter ids in the order of [`with_param_ids`](Self::with_param_ids): actor, critic,
+    /// log-std (the order a saved optimiser state lists them in).
+    pub fn param_ids(&self) -> Vec<u64> {
+        let mut v = self.actor.param_ids();
+        v.extend(self.critic.param_ids());
+        v.push(self.log_std.id.val());
+        v
+    }
+    /// The same model with the parameter ids of a saved optimiser state.
+    pub fn with_param_ids(self, ids: &[u64]) -> Result<ActorCritic> {
+        let (na, nc) = (self.actor.param_ids().len(), self.critic.param_ids().len());
+        if ids.len() != na + nc + 1 {
+            return Err(AlgoError::Invalid(format!(
+                "{} parameter ids for an actor-critic with {} parameters",
+                ids.len(),
+                na + nc + 1
+            )));
+        }
+        let log_std = self.log_std.val();
+        Ok(ActorCritic {
+            actor: self.actor.with_param_ids(&ids[..na])?,
+            critic: self.critic.with_param_ids(&ids[na..na + nc])?,
+            log_std: Param::initialized(ParamId::from(ids[na + nc]), log_std),
+        })
+    }
 }
 
 fn nets(obs_dim: usize, act_dim: usize, hidden: &[usize]) -> (MlpConfig, MlpConfig) {
@@ -187,76 +216,8 @@ impl PpoPolicy {
     }
 }
 
-/// One row of training metrics (CleanRL's namespaced names).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct PpoLogRow {
-    pub global_step: usize,
-    #[serde(rename = "charts/episodic_return")]
-    pub episodic_return: Option<f64>,
-    #[serde(rename = "charts/episodic_length")]
-    pub episodic_length: Option<f64>,
-    #[serde(rename = "charts/learning_rate")]
-    pub learning_rate: f64,
-    #[serde(rename = "charts/SPS")]
-    pub sps: f64,
-    #[serde(rename = "losses/value_loss")]
-    pub value_loss: f32,
-    #[serde(rename = "losses/policy_loss")]
-    pub policy_loss: f32,
-    #[serde(rename = "losses/entropy")]
-    pub entropy: f32,
-    #[serde(rename = "losses/approx_kl")]
-    pub approx_kl: f32,
-    #[serde(rename = "losses/clipfrac")]
-    pub clipfrac: f32,
-    /// Wocar-PPO only: the worst-case Q loss, the SGLD regulariser, ε and κ_wst.
-    #[serde(rename = "losses/worst_q_loss")]
-    pub worst_q_loss: Option<f32>,
-    #[serde(rename = "losses/robust_reg")]
-    pub robust_reg: Option<f32>,
-    #[serde(rename = "charts/eps")]
-    pub eps: Option<f32>,
-    #[serde(rename = "charts/kappa_wst")]
-    pub kappa_wst: Option<f32>,
-}
-
-impl PpoLogRow {
-    /// The CSV columns of [`to_csv`](Self::to_csv), CleanRL's names.
-    pub const COLUMNS: &[&str] = &[
-        "global_step",
-        "charts/episodic_return",
-        "charts/episodic_length",
-        "charts/learning_rate",
-        "charts/SPS",
-        "losses/value_loss",
-        "losses/policy_loss",
-        "losses/entropy",
-        "losses/approx_kl",
-        "losses/clipfrac",
-        "losses/worst_q_loss",
-        "losses/robust_reg",
-        "charts/eps",
-        "charts/kappa_wst",
-    ];
-    /// One CSV line (no newline); missing values are empty cells.
-    pub fn to_csv(&self) -> String {
-        let v = serde_json::to_value(self).expect("row serialises");
-        Self::COLUMNS
-            .iter()
-            .map(|c| {
-                if v[*c].is_null() {
-                    String::new()
-                } else {
-                    v[*c].to_string()
-                }
-            })
-            .collect::<Vec<_>>()
-            .join(",")
-    }
-}
-
 /// (x − mean) / (std + 1e-8) with the unbiased std, as PyTorch's `std()` in CleanRL.
-fn standardize(mut v: Vec<f32>) -> Vec<f32> {
+pub(crate) fn standardize(mut v: Vec<f32>) -> Vec<f32> {
     let b = v.len() as f32;
     let m = v.iter().sum::<f32>() / b;
     let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f32>() / (b - 1.0).max(1.0)).sqrt();
@@ -303,7 +264,7 @@ pub fn train(
     cfg: &PpoConfig,
     on_iteration: &mut dyn FnMut(&PpoLogRow),
 ) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
-    train_impl(env_id, kwargs, cfg, None, None, on_iteration)
+    train_with_hooks(env_id, kwargs, cfg, |_, _, _| PlainPpo, None, on_iteration)
 }
 
 /// [`train`] with checkpoints in `checkpoint.dir`: a checkpoint found there is resumed
@@ -315,7 +276,475 @@ pub fn train_checkpointed(
     checkpoint: &TrainCheckpoint,
     on_iteration: &mut dyn FnMut(&PpoLogRow),
 ) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
-    train_impl(env_id, kwargs, cfg, None, Some(checkpoint), on_iteration)
+    let plain = |_: usize, _: usize, _: &mut ChaCha12Rng| PlainPpo;
+    train_with_hooks(env_id, kwargs, cfg, plain, Some(checkpoint), on_iteration)
+}
+
+/// PPO's loop with an extension's hooks ([`super::ppo_hooks`]). `make_hooks(obs_dim, act_dim,
+/// rng)` builds them right after the actor-critic is initialised from the run's stream `rng`
+/// (an extension's networks draw from it next). With `checkpoint` the loop saves itself every
+/// `checkpoint.every` iterations and resumes bit-exactly from a checkpoint it finds there (its
+/// log rows are passed to `on_iteration` first).
+pub fn train_with_hooks<H: PpoHooks>(
+    env_id: &str,
+    kwargs: &Kwargs,
+    cfg: &PpoConfig,
+    make_hooks: impl FnOnce(usize, usize, &mut ChaCha12Rng) -> H,
+    checkpoint: Option<&TrainCheckpoint>,
+    on_iteration: &mut dyn FnMut(&PpoLogRow),
+) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
+    check_config(cfg)?;
+    if checkpoint.is_some_and(|c| c.every == 0) {
+        return Err(AlgoError::Invalid(
+            "checkpoint interval must be ≥ 1 iteration".into(),
+        ));
+    }
+    let mut t = Trainer::new(env_id, kwargs, cfg, make_hooks)?;
+    // Resume: networks, optimisers and random streams from the files, the env by replaying the
+    // recorded actions; a fresh run first removes stale actions of an unfinished first iteration.
+    if let Some(ck) = checkpoint
+        && train_checkpoint::resume_trainer(ck, &mut t)?
+    {
+        for row in &t.log {
+            on_iteration(row);
+        }
+    }
+    let clock = (std::time::Instant::now(), t.global_step);
+    for it in t.iteration..t.iterations {
+        let (next, row, actions) = t.iterate(it, clock)?;
+        t = next;
+        on_iteration(&row);
+        t.log.push(row);
+        t.iteration = it + 1;
+        if let Some(ck) = checkpoint {
+            train_checkpoint::append_actions(ck, &actions)?;
+            if t.iteration % ck.every == 0 && t.iteration < t.iterations {
+                train_checkpoint::save_trainer(ck, &t)?;
+            }
+        }
+    }
+    t.into_policy()
+}
+
+fn check_config(cfg: &PpoConfig) -> Result<()> {
+    if cfg.num_steps == 0
+        || cfg.update_epochs == 0
+        || cfg.num_minibatches == 0
+        || !cfg.num_steps.is_multiple_of(cfg.num_minibatches)
+        || cfg.total_steps < cfg.num_steps
+    {
+        return Err(AlgoError::Invalid(format!(
+            "num_steps ({}) must be a positive multiple of num_minibatches ({}) and at most total_steps ({}); update_epochs ({}) ≥ 1",
+            cfg.num_steps, cfg.num_minibatches, cfg.total_steps, cfg.update_epochs
+        )));
+    }
+    Ok(())
+}
+
+fn new_optimizer(cfg: &PpoConfig) -> ModuleOptimizer {
+    AdamConfig::new()
+        .with_epsilon(1e-5)
+        .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.max_grad_norm)))
+        .init()
+}
+
+/// One rollout of T steps (rows), as the update reads it.
+struct Buffer {
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    logp: Vec<f32>,
+    rew: Vec<f32>,
+    /// 1 where the episode ended before the step (its observation is a reset).
+    done: Vec<f32>,
+    val: Vec<f32>,
+    next_obs: Vec<f32>,
+    /// 1 where s′ is terminal.
+    term: Vec<f32>,
+    /// Returns and lengths of the episodes that ended during the rollout.
+    ep_r: Vec<f64>,
+    ep_l: Vec<f64>,
+}
+
+/// Everything PPO's loop carries from one iteration to the next — what a training checkpoint
+/// saves ([`Checkpointable`]).
+struct Trainer<'a, H> {
+    cfg: &'a PpoConfig,
+    fingerprint: serde_json::Value,
+    stepper: Stepper,
+    /// ChaCha12 is the generator behind `StdRng` (same stream for the same seed); used directly
+    /// because its position can be saved and restored.
+    rng: ChaCha12Rng,
+    model: ActorCritic,
+    opt: ModuleOptimizer,
+    hooks: H,
+    actor_cfg: MlpConfig,
+    critic_cfg: MlpConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    /// Iterations completed, of `iterations`.
+    iteration: usize,
+    iterations: usize,
+    global_step: usize,
+    log: Vec<PpoLogRow>,
+    train_dev: Device,
+    plain: Device,
+}
+
+impl<'a, H: PpoHooks> Trainer<'a, H> {
+    fn new(
+        env_id: &str,
+        kwargs: &Kwargs,
+        cfg: &'a PpoConfig,
+        make_hooks: impl FnOnce(usize, usize, &mut ChaCha12Rng) -> H,
+    ) -> Result<Self> {
+        let stepper = Stepper::new(env_id, kwargs, cfg)?;
+        let obs_dim = stepper.env.observation_space().flat_dim();
+        let act_dim = stepper.env.action_space().flat_dim();
+        let mut rng = ChaCha12Rng::seed_from_u64(cfg.seed);
+        let train_dev = device().autodiff();
+        let (actor_cfg, critic_cfg) = nets(obs_dim, act_dim, &cfg.hidden);
+        let model = ActorCritic {
+            actor: actor_cfg.init_with(&train_dev, &mut rng),
+            critic: critic_cfg.init_with(&train_dev, &mut rng),
+            log_std: Param::from_tensor(Tensor::zeros([act_dim], &train_dev)),
+        };
+        let hooks = make_hooks(obs_dim, act_dim, &mut rng);
+        // The extension's settings keep the key "wocar" they had when Wocar-PPO was the only
+        // extension, so checkpoints written before still resume.
+        let fingerprint = serde_json::json!({
+            "env": env_id,
+            "kwargs": format!("{kwargs:?}"),
+            "ppo": cfg,
+            "wocar": hooks.fingerprint(),
+        });
+        Ok(Self {
+            cfg,
+            fingerprint,
+            stepper,
+            rng,
+            model,
+            opt: new_optimizer(cfg),
+            hooks,
+            actor_cfg,
+            critic_cfg,
+            obs_dim,
+            act_dim,
+            iteration: 0,
+            iterations: cfg.total_steps / cfg.num_steps,
+            global_step: 0,
+            log: Vec::new(),
+            train_dev,
+            plain: device(),
+        })
+    }
+
+    /// Iteration `it`: a rollout, GAE, the hooks' per-rollout work, the updates; returns the log
+    /// row and the rollout's actions. `clock` is when and at which step this process started.
+    fn iterate(
+        mut self,
+        it: usize,
+        clock: (std::time::Instant, usize),
+    ) -> Result<(Self, PpoLogRow, Vec<f32>)> {
+        let cfg = self.cfg;
+        let lr = if cfg.anneal_lr {
+            cfg.learning_rate * (1.0 - it as f64 / self.iterations as f64)
+        } else {
+            cfg.learning_rate
+        };
+        let acting = self.model.valid();
+        let log_std = log_std_of(&acting)?;
+        let buf = self.collect(&acting, &log_std)?;
+        let next_value = acting
+            .critic
+            .forward_one(&self.stepper.next_obs, &self.plain)[0];
+        let adv = gae(
+            &buf.rew,
+            &buf.val,
+            &buf.done,
+            next_value,
+            self.stepper.next_done,
+            cfg.gamma as f32,
+            cfg.gae_lambda as f32,
+        );
+        let ret: Vec<f32> = adv.iter().zip(&buf.val).map(|(a, v)| a + v).collect();
+        self.hooks.on_rollout(&Rollout {
+            obs: &buf.obs,
+            actions: &buf.act,
+            rewards: &buf.rew,
+            next_obs: &buf.next_obs,
+            terminated: &buf.term,
+            actor: &acting.actor,
+            log_std: &log_std,
+            iteration: it,
+            iterations: self.iterations,
+            gamma: cfg.gamma as f32,
+            update_epochs: cfg.update_epochs,
+            num_minibatches: cfg.num_minibatches,
+        });
+        let (next, stats, n) = self.update(&buf, &adv, &ret, lr);
+        self = next;
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        let mut row = PpoLogRow {
+            global_step: self.global_step,
+            episodic_return: mean(&buf.ep_r),
+            episodic_length: mean(&buf.ep_l),
+            learning_rate: lr,
+            sps: (self.global_step - clock.1) as f64 / clock.0.elapsed().as_secs_f64(),
+            value_loss: stats[0] / n,
+            policy_loss: stats[1] / n,
+            entropy: stats[2] / n,
+            approx_kl: stats[3] / n,
+            clipfrac: stats[4] / n,
+            ..PpoLogRow::default()
+        };
+        self.hooks.log(&mut row, n);
+        Ok((self, row, buf.act))
+    }
+
+    /// One rollout of T steps with actions sampled from N(μ(s), exp(log_std)²).
+    fn collect(&mut self, acting: &ActorCritic, log_std: &[f32]) -> Result<Buffer> {
+        let (t_n, od, ad) = (self.cfg.num_steps, self.obs_dim, self.act_dim);
+        let mut b = Buffer {
+            obs: Vec::with_capacity(t_n * od),
+            act: Vec::with_capacity(t_n * ad),
+            logp: vec![0f32; t_n],
+            rew: vec![0f32; t_n],
+            done: vec![0f32; t_n],
+            val: vec![0f32; t_n],
+            next_obs: Vec::with_capacity(t_n * od),
+            term: vec![0f32; t_n],
+            ep_r: Vec::new(),
+            ep_l: Vec::new(),
+        };
+        for t in 0..t_n {
+            self.global_step += 1;
+            let obs = &self.stepper.next_obs;
+            b.obs.extend_from_slice(obs);
+            b.done[t] = self.stepper.next_done;
+            let mean = acting.actor.forward_one(obs, &self.plain);
+            b.val[t] = acting.critic.forward_one(obs, &self.plain)[0];
+            let mut a = Vec::with_capacity(ad);
+            let mut lp = 0.0f32;
+            for (m, ls) in mean.iter().zip(log_std) {
+                let z: f32 = StandardNormal.sample(&mut self.rng);
+                a.push(m + ls.exp() * z);
+                lp += -0.5 * z * z - ls - 0.5 * LN_2PI;
+            }
+            b.logp[t] = lp;
+            b.act.extend_from_slice(&a);
+            let s = self.stepper.step(a)?;
+            b.rew[t] = s.reward.clamp(-self.cfg.reward_clip, self.cfg.reward_clip) as f32;
+            if let Some((r, l)) = s.episode {
+                b.ep_r.push(r);
+                b.ep_l.push(l);
+            }
+            b.term[t] = if s.terminated { 1.0 } else { 0.0 };
+            match s.terminal_obs {
+                Some(o) => b.next_obs.extend(o),
+                None => b.next_obs.extend_from_slice(&self.stepper.next_obs),
+            }
+        }
+        Ok(b)
+    }
+
+    /// `update_epochs` passes over the rollout in shuffled minibatches, one Adam step each;
+    /// returns the summed diagnostics (value, policy loss, entropy, approx. KL, clip fraction)
+    /// and the number of minibatches.
+    fn update(mut self, buf: &Buffer, adv: &[f32], ret: &[f32], lr: f64) -> (Self, [f32; 5], f32) {
+        let t_n = self.cfg.num_steps;
+        let mb = t_n / self.cfg.num_minibatches;
+        let mut idx: Vec<usize> = (0..t_n).collect();
+        let (mut stats, mut n_stats) = ([0f32; 5], 0f32);
+        for _ in 0..self.cfg.update_epochs {
+            idx.shuffle(&mut self.rng);
+            for chunk in idx.chunks(mb) {
+                let (loss, s) = self.minibatch_loss(buf, adv, ret, chunk);
+                stats.iter_mut().zip(s).for_each(|(acc, x)| *acc += x);
+                n_stats += 1.0;
+                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
+                self.model = self.opt.step(lr, self.model, grads);
+            }
+        }
+        (self, stats, n_stats)
+    }
+
+    /// The loss of the minibatch of rows `chunk` — clipped surrogate, (clipped) value loss,
+    /// entropy bonus and the hooks' extra term — and its diagnostics.
+    fn minibatch_loss(
+        &mut self,
+        buf: &Buffer,
+        adv: &[f32],
+        ret: &[f32],
+        chunk: &[usize],
+    ) -> (Tensor<1>, [f32; 5]) {
+        let (cfg, dev, od, ad) = (self.cfg, &self.train_dev, self.obs_dim, self.act_dim);
+        let b = chunk.len();
+        let gather = |src: &[f32], w: usize| -> Vec<f32> {
+            chunk
+                .iter()
+                .flat_map(|&i| src[i * w..(i + 1) * w].iter().copied())
+                .collect()
+        };
+        let obs = gather(&buf.obs, od);
+        let o = t2(obs.clone(), b, od, dev);
+        let a = t2(gather(&buf.act, ad), b, ad, dev);
+        let old_lp = t2(gather(&buf.logp, 1), b, 1, dev);
+        let mb = Minibatch {
+            rows: chunk,
+            obs: &obs,
+        };
+        let mut av = standardize(gather(adv, 1));
+        self.hooks.shape_advantages(&mb, &mut av);
+        let adv_t = t2(av, b, 1, dev);
+        let ret_t = t2(gather(ret, 1), b, 1, dev);
+        let old_v = t2(gather(&buf.val, 1), b, 1, dev);
+
+        let mean = self.model.actor.forward(o.clone());
+        let log_std = self.model.log_std.val().unsqueeze::<2>();
+        let z = (a - mean) / log_std.clone().exp();
+        let new_lp = (z.clone() * z * (-0.5) - log_std.clone() - 0.5 * LN_2PI).sum_dim(1);
+        let log_ratio = new_lp - old_lp;
+        let ratio = log_ratio.clone().exp();
+        let pg1 = -adv_t.clone() * ratio.clone();
+        let pg2 = -adv_t
+            * ratio
+                .clone()
+                .clamp(1.0 - cfg.clip_coef, 1.0 + cfg.clip_coef);
+        let pg_loss = pg1.max_pair(pg2).mean();
+        let v = self.model.critic.forward(o);
+        let v_loss = if cfg.clip_vloss {
+            let unclipped = (v.clone() - ret_t.clone()).powi_scalar(2);
+            let vc = old_v.clone() + (v - old_v).clamp(-cfg.clip_coef, cfg.clip_coef);
+            let clipped = (vc - ret_t).powi_scalar(2);
+            unclipped.max_pair(clipped).mean() * 0.5
+        } else {
+            (v - ret_t).powi_scalar(2).mean() * 0.5
+        };
+        let entropy = (log_std + 0.5 + 0.5 * LN_2PI).sum();
+        let mut loss =
+            pg_loss.clone() - entropy.clone() * cfg.ent_coef + v_loss.clone() * cfg.vf_coef;
+        if let Some(extra) = self.hooks.extra_loss(&self.model.actor, &mb) {
+            loss = loss + extra;
+        }
+        // Diagnostics, as CleanRL logs them.
+        let approx_kl = ((ratio.clone() - 1.0) - log_ratio).mean();
+        let clipfrac = (ratio - 1.0)
+            .abs()
+            .greater_elem(cfg.clip_coef)
+            .float()
+            .mean();
+        let mut stats = [0f32; 5];
+        for (k, t) in [v_loss, pg_loss, entropy, approx_kl, clipfrac]
+            .into_iter()
+            .enumerate()
+        {
+            stats[k] = t.into_scalar::<f32>();
+        }
+        (loss, stats)
+    }
+
+    /// The trained policy (actor mean, log-std, observation statistics) and the log.
+    fn into_policy(self) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
+        let acting = self.model.valid();
+        let log_std = log_std_of(&acting)?;
+        Ok((
+            PpoPolicy {
+                actor: acting.actor,
+                actor_config: self.actor_cfg,
+                log_std,
+                obs_rms: self.stepper.obs_rms,
+                obs_clip: self.cfg.obs_clip,
+                device: self.plain,
+            },
+            self.log,
+        ))
+    }
+}
+
+impl<H: PpoHooks> Checkpointable for Trainer<'_, H> {
+    fn fingerprint(&self) -> serde_json::Value {
+        self.fingerprint.clone()
+    }
+
+    fn state(&self) -> Result<Saved> {
+        Ok(Saved::new(SavedParts {
+            fingerprint: self.fingerprint.clone(),
+            iteration: self.iteration,
+            global_step: self.global_step,
+            rng: RngState::of(&self.rng),
+            extension_rng: self.hooks.rng_state(),
+            log_std: &log_std_of(&self.model.valid())?,
+            log: self.log.iter().map(PpoLogRow::to_bits).collect(),
+            obs_rms: &self.stepper.obs_rms,
+        }))
+    }
+
+    fn write_files(&self, dir: &Path) -> Result<()> {
+        let acting = self.model.valid();
+        let (actor, critic) = (&self.actor_cfg, &self.critic_cfg);
+        save_mlp(&dir.join("actor.mlp"), ACTOR_KIND, actor, &acting.actor)?;
+        save_mlp(&dir.join("critic.mlp"), CRITIC_KIND, critic, &acting.critic)?;
+        let ids = self.model.param_ids();
+        save_optimizer(&dir.join("model.optim"), MODEL_KIND, &self.opt, &ids)?;
+        self.hooks.write_files(dir)
+    }
+
+    fn restore(&mut self, ck: &TrainCheckpoint, dir: &Path, saved: Saved) -> Result<()> {
+        let bad = |m: String| AlgoError::Checkpoint {
+            path: dir.display().to_string(),
+            message: m,
+        };
+        let act_dim = self.act_dim;
+        let saved_log: Option<Vec<PpoLogRow>> = saved
+            .log_bits()
+            .iter()
+            .map(|r| PpoLogRow::from_bits(r))
+            .collect();
+        let saved_log_std = saved.log_std();
+        let Some(saved_log) = saved_log.filter(|l| {
+            saved.iteration <= self.iterations
+                && saved.global_step == saved.iteration * self.cfg.num_steps
+                && l.len() == saved.iteration
+                && saved_log_std.len() == act_dim
+        }) else {
+            return Err(bad("inconsistent training checkpoint".into()));
+        };
+        let dev = &self.train_dev;
+        let loaded = ActorCritic {
+            actor: load_mlp(&dir.join("actor.mlp"), ACTOR_KIND, &self.actor_cfg, dev)?,
+            critic: load_mlp(&dir.join("critic.mlp"), CRITIC_KIND, &self.critic_cfg, dev)?,
+            log_std: Param::from_tensor(Tensor::from_data(
+                TensorData::new(saved_log_std, [act_dim]),
+                dev,
+            )),
+        };
+        let n_params = loaded.param_ids().len();
+        let (opt, ids) = load_optimizer(
+            &dir.join("model.optim"),
+            MODEL_KIND,
+            new_optimizer(self.cfg),
+            n_params,
+        )?;
+        self.model = loaded.with_param_ids(&ids)?;
+        self.opt = opt;
+        self.rng = saved.rng.restore().map_err(bad)?;
+        self.hooks.restore(dir, saved.extension_rng.as_ref())?;
+        let actions = train_checkpoint::read_actions(ck, saved.global_step * act_dim)?;
+        for a in actions.chunks_exact(act_dim) {
+            self.stepper.step(a.to_vec())?;
+        }
+        if !saved.replay_matches(&self.stepper.obs_rms) {
+            return Err(bad(
+                "replaying the recorded actions did not rebuild the environment the checkpoint \
+                 saw (made by another build, or a damaged actions.f32); delete the folder to \
+                 start again"
+                    .into(),
+            ));
+        }
+        (self.global_step, self.iteration) = (saved.global_step, saved.iteration);
+        self.log = saved_log;
+        Ok(())
+    }
 }
 
 type Wrapped = NormalizeReward<ClipAction<RecordEpisodeStatistics<Box<dyn Env>>>>;
@@ -408,380 +837,6 @@ fn log_std_of(model: &ActorCritic) -> Result<Vec<f32>> {
         .into_data()
         .try_to_vec::<f32>()
         .map_err(|e| AlgoError::Invalid(format!("{e:?}")))
-}
-
-/// PPO's loop; with `wocar` it is Wocar-PPO (the three additions of [`super::wocar_ppo`]); with
-/// `checkpoint` it saves itself every `checkpoint.every` iterations and resumes from a checkpoint
-/// it finds.
-pub(crate) fn train_impl(
-    env_id: &str,
-    kwargs: &Kwargs,
-    cfg: &PpoConfig,
-    wocar: Option<&WocarConfig>,
-    checkpoint: Option<&TrainCheckpoint>,
-    on_iteration: &mut dyn FnMut(&PpoLogRow),
-) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
-    if cfg.num_steps == 0
-        || cfg.update_epochs == 0
-        || cfg.num_minibatches == 0
-        || !cfg.num_steps.is_multiple_of(cfg.num_minibatches)
-        || cfg.total_steps < cfg.num_steps
-    {
-        return Err(AlgoError::Invalid(format!(
-            "num_steps ({}) must be a positive multiple of num_minibatches ({}) and at most total_steps ({}); update_epochs ({}) ≥ 1",
-            cfg.num_steps, cfg.num_minibatches, cfg.total_steps, cfg.update_epochs
-        )));
-    }
-    if checkpoint.is_some_and(|c| c.every == 0) {
-        return Err(AlgoError::Invalid(
-            "checkpoint interval must be ≥ 1 iteration".into(),
-        ));
-    }
-    let mut stepper = Stepper::new(env_id, kwargs, cfg)?;
-    let obs_dim = stepper.env.observation_space().flat_dim();
-    let act_dim = stepper.env.action_space().flat_dim();
-    // ChaCha12 is the generator behind `StdRng` (same stream for the same seed); used directly
-    // because its position can be saved and restored.
-    let mut rng = ChaCha12Rng::seed_from_u64(cfg.seed);
-    let train_dev = device().autodiff();
-    let plain = device();
-    let (actor_cfg, critic_cfg) = nets(obs_dim, act_dim, &cfg.hidden);
-    let mut model = ActorCritic {
-        actor: actor_cfg.init_with(&train_dev, &mut rng),
-        critic: critic_cfg.init_with(&train_dev, &mut rng),
-        log_std: Param::from_tensor(Tensor::zeros([act_dim], &train_dev)),
-    };
-    let mut robust = wocar.map(|w| WocarState::new(w, obs_dim, act_dim, &mut rng));
-    let new_opt = || {
-        AdamConfig::new()
-            .with_epsilon(1e-5)
-            .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.max_grad_norm)))
-            .init()
-    };
-    let mut opt = new_opt();
-    let (t_n, iterations) = (cfg.num_steps, cfg.total_steps / cfg.num_steps);
-    let mb = t_n / cfg.num_minibatches;
-    let mut log = Vec::new();
-    let (mut global_step, mut first_it) = (0, 0);
-    let fingerprint = serde_json::json!({
-        "env": env_id,
-        "kwargs": format!("{kwargs:?}"),
-        "ppo": cfg,
-        "wocar": wocar,
-    });
-    // Resume: networks, optimisers and random streams from the files, the env by replaying the
-    // recorded actions.
-    if let Some(ck) = checkpoint
-        && let Some((dir, saved)) = train_checkpoint::load(ck, &fingerprint)?
-    {
-        let bad = |m: String| AlgoError::Checkpoint {
-            path: dir.display().to_string(),
-            message: m,
-        };
-        let (saved_log, saved_log_std) = (saved.log(), saved.log_std());
-        if saved.iteration > iterations
-            || saved.global_step != saved.iteration * t_n
-            || saved_log
-                .as_ref()
-                .is_none_or(|l| l.len() != saved.iteration)
-            || saved_log_std.len() != act_dim
-        {
-            return Err(bad("inconsistent training checkpoint".into()));
-        }
-        let actor = load_mlp(&dir.join("actor.mlp"), ACTOR_KIND, &actor_cfg, &train_dev)?;
-        let critic = load_mlp(
-            &dir.join("critic.mlp"),
-            CRITIC_KIND,
-            &critic_cfg,
-            &train_dev,
-        )?;
-        let log_std = Tensor::from_data(TensorData::new(saved_log_std, [act_dim]), &train_dev);
-        let loaded = ActorCritic {
-            actor,
-            critic,
-            log_std: Param::from_tensor(log_std),
-        };
-        let (o, ids) = load_optimizer(
-            &dir.join("model.optim"),
-            MODEL_KIND,
-            new_opt(),
-            loaded.param_ids().len(),
-        )?;
-        model = loaded.with_param_ids(&ids)?;
-        opt = o;
-        rng = saved.rng.restore().map_err(bad)?;
-        if let Some(w) = wocar {
-            let r = saved
-                .wocar_rng
-                .as_ref()
-                .ok_or_else(|| bad("no Wocar-PPO state in a Wocar-PPO checkpoint".into()))?;
-            robust = Some(WocarState::load_state(w, obs_dim, act_dim, &dir, r)?);
-        }
-        let actions = train_checkpoint::read_actions(ck, saved.global_step * act_dim)?;
-        for a in actions.chunks_exact(act_dim) {
-            stepper.step(a.to_vec())?;
-        }
-        if !saved.replay_matches(&stepper.obs_rms) {
-            return Err(bad(
-                "replaying the recorded actions did not rebuild the environment the checkpoint \
-                 saw (made by another build, or a damaged actions.f32); delete the folder to \
-                 start again"
-                    .into(),
-            ));
-        }
-        (global_step, first_it) = (saved.global_step, saved.iteration);
-        log = saved_log.expect("checked");
-        for row in &log {
-            on_iteration(row);
-        }
-    } else if let Some(ck) = checkpoint {
-        // A fresh run: no stale actions from an unfinished first iteration.
-        train_checkpoint::remove(ck)?;
-    }
-    let start = std::time::Instant::now();
-    let start_step = global_step;
-    for it in first_it..iterations {
-        let lr = if cfg.anneal_lr {
-            cfg.learning_rate * (1.0 - it as f64 / iterations as f64)
-        } else {
-            cfg.learning_rate
-        };
-        let acting = model.valid();
-        let log_std = log_std_of(&acting)?;
-        let (mut next_obs_b, mut term_b) = (Vec::with_capacity(t_n * obs_dim), vec![0f32; t_n]);
-        let (mut obs_b, mut act_b, mut logp_b, mut rew_b, mut done_b, mut val_b) = (
-            Vec::with_capacity(t_n * obs_dim),
-            Vec::with_capacity(t_n * act_dim),
-            vec![0f32; t_n],
-            vec![0f32; t_n],
-            vec![0f32; t_n],
-            vec![0f32; t_n],
-        );
-        let (mut ep_r, mut ep_l) = (Vec::new(), Vec::new());
-        for t in 0..t_n {
-            global_step += 1;
-            obs_b.extend_from_slice(&stepper.next_obs);
-            done_b[t] = stepper.next_done;
-            let mean = acting.actor.forward_one(&stepper.next_obs, &plain);
-            val_b[t] = acting.critic.forward_one(&stepper.next_obs, &plain)[0];
-            let mut a = Vec::with_capacity(act_dim);
-            let mut lp = 0.0f32;
-            for (m, ls) in mean.iter().zip(&log_std) {
-                let z: f32 = StandardNormal.sample(&mut rng);
-                a.push(m + ls.exp() * z);
-                lp += -0.5 * z * z - ls - 0.5 * LN_2PI;
-            }
-            logp_b[t] = lp;
-            act_b.extend_from_slice(&a);
-            let s = stepper.step(a)?;
-            rew_b[t] = s.reward.clamp(-cfg.reward_clip, cfg.reward_clip) as f32;
-            if let Some((r, l)) = s.episode {
-                ep_r.push(r);
-                ep_l.push(l);
-            }
-            term_b[t] = if s.terminated { 1.0 } else { 0.0 };
-            match s.terminal_obs {
-                Some(o) => next_obs_b.extend(o),
-                None => next_obs_b.extend_from_slice(&stepper.next_obs),
-            }
-        }
-        let (next_obs, next_done) = (&stepper.next_obs, stepper.next_done);
-        // GAE.
-        let next_value = acting.critic.forward_one(next_obs, &plain)[0];
-        let adv = gae(
-            &rew_b,
-            &val_b,
-            &done_b,
-            next_value,
-            next_done,
-            cfg.gamma as f32,
-            cfg.gae_lambda as f32,
-        );
-        let ret: Vec<f32> = adv.iter().zip(&val_b).map(|(a, v)| a + v).collect();
-        // Wocar-PPO: worst-case Q on this rollout, then Q̲(s, a) for the robust advantage.
-        let (eps, kappa) = wocar.map_or((0.0, 0.0), |w| {
-            (w.eps_at(it, iterations), w.kappa_wst_at(it, iterations))
-        });
-        let (mut worst_q_loss, mut q_sa) = (None, Vec::new());
-        if let Some(w) = robust.as_mut() {
-            let batch = QBatch {
-                obs: &obs_b,
-                actions: &act_b,
-                rewards: &rew_b,
-                next_obs: &next_obs_b,
-                terminated: &term_b,
-            };
-            worst_q_loss = Some(w.update_q(
-                &acting.actor,
-                &batch,
-                eps,
-                cfg.gamma as f32,
-                cfg.update_epochs,
-                cfg.num_minibatches,
-            ));
-            q_sa = w.q_values(&obs_b, &act_b);
-        }
-        let mut reg_sum = 0f32;
-        // Optimise.
-        let mut idx: Vec<usize> = (0..t_n).collect();
-        let (mut stats, mut n_stats) = ([0f32; 5], 0f32);
-        // Wocar-PPO: the regulariser's adversarial states, found once per rollout against the
-        // actor of the rollout (the public code searches per minibatch; see wocar_ppo.rs).
-        let (mut log_std_now, mut adv_obs) = (Vec::new(), Vec::new());
-        if let (Some(w), true) = (robust.as_mut(), eps > 0.0) {
-            log_std_now = log_std.clone();
-            adv_obs = w.adversarial_states(&acting.actor, &obs_b, &log_std_now, eps);
-        }
-        for _ in 0..cfg.update_epochs {
-            idx.shuffle(&mut rng);
-            for chunk in idx.chunks(mb) {
-                let b = chunk.len();
-                let gather = |src: &[f32], w: usize| -> Vec<f32> {
-                    chunk
-                        .iter()
-                        .flat_map(|&i| src[i * w..(i + 1) * w].iter().copied())
-                        .collect()
-                };
-                let o = t2(gather(&obs_b, obs_dim), b, obs_dim, &train_dev);
-                let a = t2(gather(&act_b, act_dim), b, act_dim, &train_dev);
-                let old_lp = t2(gather(&logp_b, 1), b, 1, &train_dev);
-                let mut av = standardize(gather(&adv, 1));
-                if !q_sa.is_empty() {
-                    let qn = standardize(gather(&q_sa, 1));
-                    av.iter_mut().zip(qn).for_each(|(a, q)| *a += kappa * q);
-                }
-                let adv_t = t2(av, b, 1, &train_dev);
-                let ret_t = t2(gather(&ret, 1), b, 1, &train_dev);
-                let old_v = t2(gather(&val_b, 1), b, 1, &train_dev);
-
-                let mean = model.actor.forward(o.clone());
-                let log_std = model.log_std.val().unsqueeze::<2>();
-                let z = (a - mean) / log_std.clone().exp();
-                let new_lp = (z.clone() * z * (-0.5) - log_std.clone() - 0.5 * LN_2PI).sum_dim(1);
-                let log_ratio = new_lp - old_lp;
-                let ratio = log_ratio.clone().exp();
-                let pg1 = -adv_t.clone() * ratio.clone();
-                let pg2 = -adv_t
-                    * ratio
-                        .clone()
-                        .clamp(1.0 - cfg.clip_coef, 1.0 + cfg.clip_coef);
-                let pg_loss = pg1.max_pair(pg2).mean();
-                let v = model.critic.forward(o);
-                let v_loss = if cfg.clip_vloss {
-                    let unclipped = (v.clone() - ret_t.clone()).powi_scalar(2);
-                    let vc = old_v.clone() + (v - old_v).clamp(-cfg.clip_coef, cfg.clip_coef);
-                    let clipped = (vc - ret_t).powi_scalar(2);
-                    unclipped.max_pair(clipped).mean() * 0.5
-                } else {
-                    (v - ret_t).powi_scalar(2).mean() * 0.5
-                };
-                let entropy = (log_std + 0.5 + 0.5 * LN_2PI).sum();
-                let mut loss =
-                    pg_loss.clone() - entropy.clone() * cfg.ent_coef + v_loss.clone() * cfg.vf_coef;
-                if let (Some(w), true) = (robust.as_ref(), eps > 0.0) {
-                    let reg = w.regulariser(
-                        &model.actor,
-                        &gather(&obs_b, obs_dim),
-                        &gather(&adv_obs, obs_dim),
-                        &log_std_now,
-                    );
-                    let k = w.cfg.kappa_reg;
-                    reg_sum += reg.clone().into_scalar::<f32>();
-                    loss = loss + reg * k;
-                }
-                // Diagnostics, as CleanRL logs them.
-                let approx_kl = ((ratio.clone() - 1.0) - log_ratio).mean();
-                let clipfrac = (ratio - 1.0)
-                    .abs()
-                    .greater_elem(cfg.clip_coef)
-                    .float()
-                    .mean();
-                for (k, t) in [v_loss.clone(), pg_loss, entropy, approx_kl, clipfrac]
-                    .into_iter()
-                    .enumerate()
-                {
-                    stats[k] += t.into_scalar::<f32>();
-                }
-                n_stats += 1.0;
-                let grads = GradientsParams::from_grads(loss.backward(), &model);
-                model = opt.step(lr, model, grads);
-            }
-        }
-        let row = PpoLogRow {
-            global_step,
-            episodic_return: (!ep_r.is_empty())
-                .then(|| ep_r.iter().sum::<f64>() / ep_r.len() as f64),
-            episodic_length: (!ep_l.is_empty())
-                .then(|| ep_l.iter().sum::<f64>() / ep_l.len() as f64),
-            learning_rate: lr,
-            sps: (global_step - start_step) as f64 / start.elapsed().as_secs_f64(),
-            value_loss: stats[0] / n_stats,
-            policy_loss: stats[1] / n_stats,
-            entropy: stats[2] / n_stats,
-            approx_kl: stats[3] / n_stats,
-            clipfrac: stats[4] / n_stats,
-            worst_q_loss,
-            robust_reg: wocar.map(|_| reg_sum / n_stats),
-            eps: wocar.map(|_| eps),
-            kappa_wst: wocar.map(|_| kappa),
-        };
-        on_iteration(&row);
-        log.push(row);
-        if let Some(ck) = checkpoint {
-            train_checkpoint::append_actions(ck, &act_b)?;
-            if (it + 1) % ck.every == 0 && it + 1 < iterations {
-                let saved = train_checkpoint::Saved::new(
-                    fingerprint.clone(),
-                    it + 1,
-                    global_step,
-                    RngState::of(&rng),
-                    robust.as_ref().map(|w| w.rng_state()),
-                    &log_std_of(&model.valid())?,
-                    &log,
-                    &stepper.obs_rms,
-                );
-                let write = |dir: &Path| -> Result<()> {
-                    let acting = model.valid();
-                    save_mlp(
-                        &dir.join("actor.mlp"),
-                        ACTOR_KIND,
-                        &actor_cfg,
-                        &acting.actor,
-                    )?;
-                    save_mlp(
-                        &dir.join("critic.mlp"),
-                        CRITIC_KIND,
-                        &critic_cfg,
-                        &acting.critic,
-                    )?;
-                    save_optimizer(
-                        &dir.join("model.optim"),
-                        MODEL_KIND,
-                        &opt,
-                        &model.param_ids(),
-                    )?;
-                    match robust.as_ref() {
-                        Some(w) => w.save_state(dir),
-                        None => Ok(()),
-                    }
-                };
-                train_checkpoint::save(ck, &saved, &write)?;
-            }
-        }
-    }
-    let acting = model.valid();
-    let log_std = log_std_of(&acting)?;
-    Ok((
-        PpoPolicy {
-            actor: acting.actor,
-            actor_config: actor_cfg,
-            log_std,
-            obs_rms: stepper.obs_rms,
-            obs_clip: cfg.obs_clip,
-            device: plain,
-        },
-        log,
-    ))
 }
 
 /// Mean undiscounted return of `episodes` deterministic episodes (action means), seeds `seed..`.

@@ -20,9 +20,11 @@
 //! actions). Replay runs at env speed — Hopper ≈ 20k steps/s, HalfCheetah ≈ 46k (docs/performance.md)
 //! — so resuming near the end of a 1M-step run costs well under a minute against the minutes of
 //! training it saves.
-use super::ppo::{ActorCritic, PpoLogRow};
+//!
+//! A trainer takes part by implementing [`Checkpointable`] (what of it is saved and how it is
+//! restored); this file knows the folder layout, the atomic save, the action record and the
+//! refusal of another run's checkpoint, and nothing of PPO itself.
 use crate::error::{AlgoError, Result};
-use burn::module::{Param, ParamId};
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 use serl_envs::wrappers::RunningMeanStd;
@@ -95,15 +97,20 @@ impl RngState {
 /// `state.json`. Floats are stored as their bits (JSON has no NaN or ∞, and a diverged run must
 /// still be resumable to be inspected).
 #[derive(Serialize, Deserialize)]
-pub(crate) struct Saved {
-    pub format: String,
-    pub fingerprint: serde_json::Value,
+pub struct Saved {
+    format: String,
+    fingerprint: serde_json::Value,
     /// Iterations completed.
     pub iteration: usize,
     pub global_step: usize,
+    /// The trainer's own random stream.
     pub rng: RngState,
-    pub wocar_rng: Option<RngState>,
+    /// The random stream of the trainer's extension, if it has one (Wocar-PPO's; the field keeps
+    /// the name it had when Wocar-PPO was the only extension, so older checkpoints still load).
+    #[serde(rename = "wocar_rng")]
+    pub extension_rng: Option<RngState>,
     log_std: Vec<u32>,
+    /// The log rows so far, each as the bits of its cells (the trainer's row type converts).
     log: Vec<Vec<Option<u64>>>,
     /// The observation statistics (mean, var, count) after `global_step` steps: checked after the
     /// replay, so that a replay that does not rebuild the env (another build's physics, a
@@ -111,35 +118,39 @@ pub(crate) struct Saved {
     obs_rms: Vec<u64>,
 }
 
+/// What a trainer records in [`Saved`], gathered by [`Checkpointable::state`].
+pub struct SavedParts<'a> {
+    pub fingerprint: serde_json::Value,
+    pub iteration: usize,
+    pub global_step: usize,
+    pub rng: RngState,
+    pub extension_rng: Option<RngState>,
+    pub log_std: &'a [f32],
+    /// The log rows, each as the bits of its cells.
+    pub log: Vec<Vec<Option<u64>>>,
+    pub obs_rms: &'a RunningMeanStd,
+}
+
 impl Saved {
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        fingerprint: serde_json::Value,
-        iteration: usize,
-        global_step: usize,
-        rng: RngState,
-        wocar_rng: Option<RngState>,
-        log_std: &[f32],
-        log: &[PpoLogRow],
-        obs_rms: &RunningMeanStd,
-    ) -> Self {
+    pub fn new(p: SavedParts) -> Self {
         Self {
             format: FORMAT.into(),
-            fingerprint,
-            iteration,
-            global_step,
-            rng,
-            wocar_rng,
-            log_std: log_std.iter().map(|v| v.to_bits()).collect(),
-            log: log.iter().map(row_bits).collect(),
-            obs_rms: rms_bits(obs_rms),
+            fingerprint: p.fingerprint,
+            iteration: p.iteration,
+            global_step: p.global_step,
+            rng: p.rng,
+            extension_rng: p.extension_rng,
+            log_std: p.log_std.iter().map(|v| v.to_bits()).collect(),
+            log: p.log,
+            obs_rms: rms_bits(p.obs_rms),
         }
     }
     pub fn log_std(&self) -> Vec<f32> {
         self.log_std.iter().map(|b| f32::from_bits(*b)).collect()
     }
-    pub fn log(&self) -> Option<Vec<PpoLogRow>> {
-        self.log.iter().map(|r| row_from_bits(r)).collect()
+    /// The log rows as the bits of their cells.
+    pub fn log_bits(&self) -> &[Vec<Option<u64>>] {
+        &self.log
     }
     /// Whether `rms` (after the replay) is the state the checkpoint saw.
     pub fn replay_matches(&self, rms: &RunningMeanStd) -> bool {
@@ -156,50 +167,41 @@ fn rms_bits(r: &RunningMeanStd) -> Vec<u64> {
         .collect()
 }
 
-fn row_bits(r: &PpoLogRow) -> Vec<Option<u64>> {
-    let f = |x: f64| Some(x.to_bits());
-    let g = |x: f32| Some(f64::from(x).to_bits());
-    let o = |x: Option<f32>| x.map(|v| f64::from(v).to_bits());
-    vec![
-        Some(r.global_step as u64),
-        r.episodic_return.map(f64::to_bits),
-        r.episodic_length.map(f64::to_bits),
-        f(r.learning_rate),
-        f(r.sps),
-        g(r.value_loss),
-        g(r.policy_loss),
-        g(r.entropy),
-        g(r.approx_kl),
-        g(r.clipfrac),
-        o(r.worst_q_loss),
-        o(r.robust_reg),
-        o(r.eps),
-        o(r.kappa_wst),
-    ]
+/// A trainer that checkpoints itself: what of its state goes into `state.json` and the files
+/// beside it, and how it is put back. PPO's loop implements it ([`super::ppo`]), carrying its
+/// extension's state (Wocar-PPO's Q̲) along.
+pub trait Checkpointable {
+    /// The fingerprint of the run (env, env kwargs, configs): a checkpoint with another is refused.
+    fn fingerprint(&self) -> serde_json::Value;
+    /// The part of the state recorded in `state.json`.
+    fn state(&self) -> Result<Saved>;
+    /// Writes the networks and optimiser states into the fresh folder `dir`.
+    fn write_files(&self, dir: &Path) -> Result<()>;
+    /// Puts back the state of the checkpoint in folder `dir` (its `state.json` read as `saved`),
+    /// rebuilding the environment from the action record of `ck`.
+    fn restore(&mut self, ck: &TrainCheckpoint, dir: &Path, saved: Saved) -> Result<()>;
 }
 
-fn row_from_bits(v: &[Option<u64>]) -> Option<PpoLogRow> {
-    if v.len() != 14 {
-        return None;
+/// Saves `trainer` into `ck.dir` ([`save`]).
+pub fn save_trainer(ck: &TrainCheckpoint, trainer: &impl Checkpointable) -> Result<()> {
+    let saved = trainer.state()?;
+    save(ck, &saved, &|dir| trainer.write_files(dir))
+}
+
+/// Restores `trainer` from the checkpoint in `ck.dir`, if there is one of this run (`true`);
+/// with none, removes what a fresh run must not find (stale actions of an unfinished first
+/// iteration) and returns `false`.
+pub fn resume_trainer(ck: &TrainCheckpoint, trainer: &mut impl Checkpointable) -> Result<bool> {
+    match load(ck, &trainer.fingerprint())? {
+        Some((dir, saved)) => {
+            trainer.restore(ck, &dir, saved)?;
+            Ok(true)
+        }
+        None => {
+            remove(ck)?;
+            Ok(false)
+        }
     }
-    let f = |i: usize| v[i].map(f64::from_bits);
-    let g = |i: usize| v[i].map(|b| f64::from_bits(b) as f32);
-    Some(PpoLogRow {
-        global_step: v[0]? as usize,
-        episodic_return: f(1),
-        episodic_length: f(2),
-        learning_rate: f(3)?,
-        sps: f(4)?,
-        value_loss: g(5)?,
-        policy_loss: g(6)?,
-        entropy: g(7)?,
-        approx_kl: g(8)?,
-        clipfrac: g(9)?,
-        worst_q_loss: g(10),
-        robust_reg: g(11),
-        eps: g(12),
-        kappa_wst: g(13),
-    })
 }
 
 fn ck_err(path: &Path, message: impl Into<String>) -> AlgoError {
@@ -220,7 +222,7 @@ fn state_dir(dir: &Path) -> Option<PathBuf> {
 
 /// Writes a checkpoint: `write_files` fills the fresh folder it is given, then it replaces the
 /// previous checkpoint by two renames.
-pub(crate) fn save(
+fn save(
     ck: &TrainCheckpoint,
     saved: &Saved,
     write_files: &dyn Fn(&Path) -> Result<()>,
@@ -256,10 +258,7 @@ pub(crate) fn save(
 
 /// Reads the last checkpoint in `ck.dir`, if any, refusing one of another run or format.
 /// Returns the folder holding its network files with the state.
-pub(crate) fn load(
-    ck: &TrainCheckpoint,
-    fingerprint: &serde_json::Value,
-) -> Result<Option<(PathBuf, Saved)>> {
+fn load(ck: &TrainCheckpoint, fingerprint: &serde_json::Value) -> Result<Option<(PathBuf, Saved)>> {
     let Some(dir) = state_dir(&ck.dir) else {
         return Ok(None);
     };
@@ -292,7 +291,7 @@ fn actions_path(ck: &TrainCheckpoint) -> PathBuf {
 
 /// Appends one iteration's actions to `actions.f32` (flushed before the checkpoint that counts
 /// them is written).
-pub(crate) fn append_actions(ck: &TrainCheckpoint, actions: &[f32]) -> Result<()> {
+pub fn append_actions(ck: &TrainCheckpoint, actions: &[f32]) -> Result<()> {
     let p = actions_path(ck);
     let io = |e: std::io::Error| ck_err(&p, e.to_string());
     std::fs::create_dir_all(&ck.dir).map_err(io)?;
@@ -308,7 +307,7 @@ pub(crate) fn append_actions(ck: &TrainCheckpoint, actions: &[f32]) -> Result<()
 
 /// The first `n` actions of `actions.f32`; later ones (appended after the last checkpoint) are
 /// cut off the file so that appending continues from the checkpoint.
-pub(crate) fn read_actions(ck: &TrainCheckpoint, n: usize) -> Result<Vec<f32>> {
+pub fn read_actions(ck: &TrainCheckpoint, n: usize) -> Result<Vec<f32>> {
     let p = actions_path(ck);
     let bytes = std::fs::read(&p).map_err(|e| ck_err(&p, format!("cannot read: {e}")))?;
     if bytes.len() < 4 * n {
@@ -359,62 +358,9 @@ pub fn remove(ck: &TrainCheckpoint) -> Result<()> {
     Ok(())
 }
 
-impl ActorCritic {
-    /// Parameter ids in the order of [`with_param_ids`](Self::with_param_ids): actor, critic,
-    /// log-std.
-    pub fn param_ids(&self) -> Vec<u64> {
-        let mut v = self.actor.param_ids();
-        v.extend(self.critic.param_ids());
-        v.push(self.log_std.id.val());
-        v
-    }
-    /// The same model with the parameter ids of a saved optimiser state.
-    pub fn with_param_ids(self, ids: &[u64]) -> Result<ActorCritic> {
-        let (na, nc) = (self.actor.param_ids().len(), self.critic.param_ids().len());
-        if ids.len() != na + nc + 1 {
-            return Err(AlgoError::Invalid(format!(
-                "{} parameter ids for an actor-critic with {} parameters",
-                ids.len(),
-                na + nc + 1
-            )));
-        }
-        let log_std = self.log_std.val();
-        Ok(ActorCritic {
-            actor: self.actor.with_param_ids(&ids[..na])?,
-            critic: self.critic.with_param_ids(&ids[na..na + nc])?,
-            log_std: Param::initialized(ParamId::from(ids[na + nc]), log_std),
-        })
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn log_rows_with_non_finite_values_round_trip() {
-        let row = PpoLogRow {
-            global_step: 4096,
-            episodic_return: Some(f64::NAN),
-            episodic_length: None,
-            learning_rate: 3e-4,
-            sps: f64::INFINITY,
-            value_loss: f32::NAN,
-            policy_loss: -0.25,
-            entropy: f32::NEG_INFINITY,
-            approx_kl: 1e-3,
-            clipfrac: 0.1,
-            worst_q_loss: Some(f32::NAN),
-            robust_reg: None,
-            eps: Some(0.075),
-            kappa_wst: Some(0.1),
-        };
-        let json = serde_json::to_string(&row_bits(&row)).unwrap();
-        let back =
-            row_from_bits(&serde_json::from_str::<Vec<Option<u64>>>(&json).unwrap()).unwrap();
-        assert_eq!(format!("{row:?}"), format!("{back:?}"));
-        assert!(row_from_bits(&[Some(1)]).is_none());
-    }
 
     #[test]
     fn random_streams_resume_where_they_stopped() {

@@ -1,7 +1,8 @@
 //! Wocar-PPO (Liang et al. 2022, "Efficient Adversarial Training without Attacking: Worst-Case-Aware
 //! Robust Reinforcement Learning"), the robust π_0 of Lapse for vector tasks (Lapse Eq. 5, C.1).
-//! PPO itself is [`super::ppo`]; this file holds what Wocar adds, called from PPO's loop at three
-//! points:
+//! PPO itself is [`super::ppo`]; this file holds what Wocar adds, as an implementation of PPO's
+//! hooks ([`WocarHooks`], [`super::ppo_hooks::PpoHooks`]: per-rollout work, advantage shaping, an
+//! extra loss term, its log columns and its checkpointed state) — PPO's loop never names it:
 //!
 //! 1. **Worst-case Q** Q̲(s, a) per iteration (10 epochs × 32 minibatches of the rollout): an IBP box
 //!    [a_lb, a_ub] on the policy mean at s' for the L∞ state ball B_ε(s') (correct IBP through
@@ -30,7 +31,8 @@
 //! lower Q) start from the best of them (input gradients by
 //! [`Mlp::forward_input_grad`], no autodiff graph). [`worst_action_pgd`] is the 50-step reference;
 //! `tests/wocar_ppo.rs` shows the search finds values at least as low on sampled states.
-use super::ppo::{PpoConfig, PpoPolicy};
+use super::ppo::{self, PpoConfig, PpoLogRow, PpoPolicy, standardize};
+use super::ppo_hooks::{Minibatch, PpoHooks, Rollout};
 use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::{
@@ -122,13 +124,13 @@ impl WocarConfig {
     }
 }
 
-/// Trains Wocar-PPO on `env_id`: PPO's loop with the three additions above.
+/// Trains Wocar-PPO on `env_id`: PPO's loop with the three additions above ([`WocarHooks`]).
 pub fn train(
     env_id: &str,
     kwargs: &serl_envs::Kwargs,
     cfg: &WocarConfig,
-    on_iteration: &mut dyn FnMut(&super::ppo::PpoLogRow),
-) -> Result<(PpoPolicy, Vec<super::ppo::PpoLogRow>)> {
+    on_iteration: &mut dyn FnMut(&PpoLogRow),
+) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
     train_maybe_checkpointed(env_id, kwargs, cfg, None, on_iteration)
 }
 
@@ -139,8 +141,8 @@ pub fn train_checkpointed(
     kwargs: &serl_envs::Kwargs,
     cfg: &WocarConfig,
     checkpoint: &TrainCheckpoint,
-    on_iteration: &mut dyn FnMut(&super::ppo::PpoLogRow),
-) -> Result<(PpoPolicy, Vec<super::ppo::PpoLogRow>)> {
+    on_iteration: &mut dyn FnMut(&PpoLogRow),
+) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
     train_maybe_checkpointed(env_id, kwargs, cfg, Some(checkpoint), on_iteration)
 }
 
@@ -149,8 +151,8 @@ fn train_maybe_checkpointed(
     kwargs: &serl_envs::Kwargs,
     cfg: &WocarConfig,
     checkpoint: Option<&TrainCheckpoint>,
-    on_iteration: &mut dyn FnMut(&super::ppo::PpoLogRow),
-) -> Result<(PpoPolicy, Vec<super::ppo::PpoLogRow>)> {
+    on_iteration: &mut dyn FnMut(&PpoLogRow),
+) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
     let bad = |what: &str| Err(AlgoError::Invalid(format!("wocar-ppo: {what}")));
     if !(cfg.eps.is_finite() && cfg.eps >= 0.0) {
         return bad("eps must be finite and ≥ 0");
@@ -168,11 +170,11 @@ fn train_maybe_checkpointed(
     if cfg.search_candidates == 0 {
         return bad("search_candidates must be ≥ 1");
     }
-    super::ppo::train_impl(
+    ppo::train_with_hooks(
         env_id,
         kwargs,
         &cfg.ppo,
-        Some(cfg),
+        |obs_dim, act_dim, rng| WocarHooks::new(WocarState::new(cfg, obs_dim, act_dim, rng)),
         checkpoint,
         on_iteration,
     )
@@ -448,14 +450,9 @@ impl WocarState {
         total / count.max(1.0)
     }
 
-    /// The position of its random stream (for a training checkpoint).
-    pub(crate) fn rng_state(&self) -> RngState {
-        RngState::of(&self.rng)
-    }
-
     /// Writes Q̲, its target and Adam's state into `dir` (a training checkpoint,
     /// [`super::train_checkpoint`]).
-    pub(crate) fn save_state(&self, dir: &Path) -> Result<()> {
+    fn save_state(&self, dir: &Path) -> Result<()> {
         let qc = Self::q_config(&self.cfg, self.obs_dim, self.act_dim);
         save_mlp(&dir.join("wocar_q.mlp"), "wocar/q", &qc, &self.q.valid())?;
         save_mlp(
@@ -473,7 +470,7 @@ impl WocarState {
     }
 
     /// The state [`save_state`](Self::save_state) wrote.
-    pub(crate) fn load_state(
+    fn load_state(
         cfg: &WocarConfig,
         obs_dim: usize,
         act_dim: usize,
@@ -565,6 +562,127 @@ impl WocarState {
         (diff.powi_scalar(2) * t2(inv_var, 1, ad, &train))
             .sum_dim(1)
             .mean()
+    }
+}
+
+/// Wocar-PPO as hooks of PPO's loop (module docs, points 1–3): the worst-case Q̲ and what the
+/// current rollout needs of it.
+pub struct WocarHooks {
+    state: WocarState,
+    /// This rollout's ε and κ_wst.
+    eps: f32,
+    kappa: f32,
+    worst_q_loss: f32,
+    /// Q̲_targ(s, a) of every rollout row.
+    q_sa: Vec<f32>,
+    /// The regulariser's adversarial states ŝ (rows), and the rollout's log-std they were found
+    /// with (both only when ε > 0).
+    adv_obs: Vec<f32>,
+    log_std: Vec<f32>,
+    /// The regulariser summed over this rollout's minibatches.
+    reg_sum: f32,
+}
+
+impl WocarHooks {
+    pub fn new(state: WocarState) -> Self {
+        Self {
+            state,
+            eps: 0.0,
+            kappa: 0.0,
+            worst_q_loss: 0.0,
+            q_sa: Vec::new(),
+            adv_obs: Vec::new(),
+            log_std: Vec::new(),
+            reg_sum: 0.0,
+        }
+    }
+}
+
+impl PpoHooks for WocarHooks {
+    fn fingerprint(&self) -> serde_json::Value {
+        serde_json::to_value(&self.state.cfg).expect("Wocar config serialises")
+    }
+
+    /// Point 1 (the worst-case Q update) and point 3's adversarial states, once per rollout.
+    fn on_rollout(&mut self, r: &Rollout) {
+        let cfg = &self.state.cfg;
+        self.eps = cfg.eps_at(r.iteration, r.iterations);
+        self.kappa = cfg.kappa_wst_at(r.iteration, r.iterations);
+        let batch = QBatch {
+            obs: r.obs,
+            actions: r.actions,
+            rewards: r.rewards,
+            next_obs: r.next_obs,
+            terminated: r.terminated,
+        };
+        self.worst_q_loss = self.state.update_q(
+            r.actor,
+            &batch,
+            self.eps,
+            r.gamma,
+            r.update_epochs,
+            r.num_minibatches,
+        );
+        self.q_sa = self.state.q_values(r.obs, r.actions);
+        self.reg_sum = 0.0;
+        if self.eps > 0.0 {
+            self.log_std = r.log_std.to_vec();
+            self.adv_obs = self
+                .state
+                .adversarial_states(r.actor, r.obs, &self.log_std, self.eps);
+        }
+    }
+
+    /// Point 2: Â ← norm(Â) + κ_wst · norm(Q̲_targ(s, a)).
+    fn shape_advantages(&self, mb: &Minibatch, adv: &mut [f32]) {
+        let qn = standardize(mb.rows.iter().map(|&i| self.q_sa[i]).collect());
+        adv.iter_mut()
+            .zip(qn)
+            .for_each(|(a, q)| *a += self.kappa * q);
+    }
+
+    /// Point 3: κ_reg · the regulariser at the minibatch's states (none while ε = 0).
+    fn extra_loss(&mut self, actor: &Mlp, mb: &Minibatch) -> Option<Tensor<1>> {
+        let active = self.eps > 0.0;
+        if !active {
+            return None;
+        }
+        let od = self.state.obs_dim;
+        let adv_obs: Vec<f32> = mb
+            .rows
+            .iter()
+            .flat_map(|&i| self.adv_obs[i * od..(i + 1) * od].iter().copied())
+            .collect();
+        let reg = self
+            .state
+            .regulariser(actor, mb.obs, &adv_obs, &self.log_std);
+        self.reg_sum += reg.clone().into_scalar::<f32>();
+        Some(reg * self.state.cfg.kappa_reg)
+    }
+
+    fn log(&self, row: &mut PpoLogRow, minibatches: f32) {
+        row.worst_q_loss = Some(self.worst_q_loss);
+        row.robust_reg = Some(self.reg_sum / minibatches);
+        row.eps = Some(self.eps);
+        row.kappa_wst = Some(self.kappa);
+    }
+
+    fn rng_state(&self) -> Option<RngState> {
+        Some(RngState::of(&self.state.rng))
+    }
+
+    fn write_files(&self, dir: &Path) -> Result<()> {
+        self.state.save_state(dir)
+    }
+
+    fn restore(&mut self, dir: &Path, rng: Option<&RngState>) -> Result<()> {
+        let rng = rng.ok_or_else(|| AlgoError::Checkpoint {
+            path: dir.display().to_string(),
+            message: "no Wocar-PPO state in a Wocar-PPO checkpoint".into(),
+        })?;
+        let (cfg, od, ad) = (&self.state.cfg, self.state.obs_dim, self.state.act_dim);
+        self.state = WocarState::load_state(cfg, od, ad, dir, rng)?;
+        Ok(())
     }
 }
 
