@@ -7,6 +7,17 @@ pub enum AlgoError {
     Invalid(String),
     #[error(transparent)]
     Env(#[from] serl_envs::EnvError),
+    #[error("{context}: {source}")]
+    Io {
+        context: String,
+        source: std::io::Error,
+    },
+}
+
+/// Wraps an I/O error with what was being done.
+pub fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> AlgoError {
+    let context = context.into();
+    move |source| AlgoError::Io { context, source }
 }
 
 pub type Result<T, E = AlgoError> = std::result::Result<T, E>;

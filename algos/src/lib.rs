@@ -1,11 +1,15 @@
 //! Networks (burn), learning backbones (PPO, Wocar-PPO, TD3+BC, DQN, ...), Lapse and the baselines.
 //!
-//! So far: [`nn`] — the MLP builder, interval bound propagation and versioned checkpoints. The
-//! backbones and Lapse follow in the backbones and Lapse issues.
+//! [`nn`] — the MLP builder, interval bound propagation and versioned checkpoints; [`backbones`] —
+//! PPO with its hooks, Wocar-PPO, TD3+BC and training checkpoints; [`pi0`] — π_0 training, shared
+//! by `serl-bench train` and the protocol; [`lapse`] — Lapse; [`offline_baseline`] — the Offline
+//! baseline's learning.
 pub mod backbones;
 pub mod error;
 pub mod lapse;
 pub mod nn;
+pub mod offline_baseline;
+pub mod pi0;
 
 pub use error::{AlgoError, Result};
 

@@ -5,14 +5,14 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use serl_algos::backbones::ppo::{self, PpoLogRow, PpoPolicy};
-use serl_algos::backbones::train_checkpoint::{self, TrainCheckpoint};
+use serl_algos::backbones::train_checkpoint;
 use serl_algos::backbones::wocar_ppo::{self, WocarConfig};
+use serl_algos::pi0::{Pi0Backbone, Pi0Run};
 use serl_envs::{Env, make_with, parse_kwargs};
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
-const ALGOS: &[&str] = &["ppo", "wocar-ppo"];
+const ALGOS: &[&str] = Pi0Backbone::NAMES;
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
@@ -64,7 +64,7 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
 }
 
 pub fn train(a: &TrainArgs) -> Result<()> {
-    if !ALGOS.contains(&a.algo.as_str()) {
+    let Some(backbone) = Pi0Backbone::parse(&a.algo) else {
         let hint = serl_envs::error::closest(&a.algo, ALGOS.iter().copied())
             .map(|s| format!(" (did you mean `{s}`?)"))
             .unwrap_or_default();
@@ -73,7 +73,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
             a.algo,
             ALGOS.join(", ")
         );
-    }
+    };
     let kw = parse_kwargs(&a.env.set)?;
     let spec = serl_envs::spec(&a.env.env)?;
     // Wocar's per-task settings; plain PPO uses their PPO part with the same ε for the robustness
@@ -81,8 +81,8 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let mut wocar = WocarConfig::for_env(spec.id);
     wocar.ppo.total_steps = a.steps;
     wocar.ppo.seed = a.seed;
-    let robust = a.algo == "wocar-ppo";
-    let cfg = wocar.ppo.clone();
+    let robust = backbone == Pi0Backbone::WocarPpo;
+    let cfg = &wocar.ppo;
     if a.out.join("summary.json").is_file() {
         bail!(
             "{} holds a finished run (summary.json); choose another --out or delete it",
@@ -92,10 +92,15 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     if a.checkpoint_every == 0 {
         bail!("--checkpoint-every must be ≥ 1");
     }
-    let ck = TrainCheckpoint {
-        dir: a.out.join("checkpoint"),
-        every: a.checkpoint_every,
+    let run = Pi0Run {
+        env_id: spec.id,
+        kwargs: &kw,
+        backbone,
+        config: &wocar,
+        dir: &a.out,
+        checkpoint_every: a.checkpoint_every,
     };
+    let ck = run.checkpoint();
     let resumed = ck.exists();
     if resumed {
         eprintln!(
@@ -125,8 +130,6 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     std::fs::write(&config_path, serde_json::to_string_pretty(&config)?)?;
-    let mut csv = std::io::BufWriter::new(std::fs::File::create(a.out.join("metrics.csv"))?);
-    writeln!(csv, "{}", PpoLogRow::COLUMNS.join(","))?;
     let bar = ProgressBar::new(a.steps as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -136,7 +139,6 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     );
     let t0 = Instant::now();
     let mut last_return = None;
-    let mut io_err = None;
     let mut on_row = |row: &PpoLogRow| {
         bar.set_position(row.global_step as u64);
         last_return = row.episodic_return.or(last_return);
@@ -145,19 +147,10 @@ pub fn train(a: &TrainArgs) -> Result<()> {
             last_return.unwrap_or(f64::NAN),
             row.sps
         ));
-        if let Err(e) = writeln!(csv, "{}", row.to_csv()).and_then(|_| csv.flush()) {
-            io_err.get_or_insert(e);
-        }
     };
-    let (policy, log) = if robust {
-        wocar_ppo::train_checkpointed(spec.id, &kw, &wocar, &ck, &mut on_row)?
-    } else {
-        ppo::train_checkpointed(spec.id, &kw, &cfg, &ck, &mut on_row)?
-    };
+    let trained = run.train(&mut on_row)?;
     bar.finish_and_clear();
-    if let Some(e) = io_err {
-        return Err(e).context("writing metrics.csv");
-    }
+    let (policy, log) = (trained.policy, trained.log);
     let wall = t0.elapsed().as_secs_f64();
     policy.save(&a.out.join("policy"))?;
     let mut env = make_with(spec.id, &kw)?;

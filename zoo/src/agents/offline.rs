@@ -1,13 +1,14 @@
 //! The Offline baseline (paper B.3): π_0 as Lapse's; at every stage, TD3+BC (α = 2.5, no
-//! smoothing) trained on D_n's transitions in S_{n+1} alone becomes π_{n+1}.
+//! smoothing) trained on D_n's transitions in S_{n+1} alone becomes π_{n+1}. The learning is
+//! [`serl_algos::offline_baseline`]; this agent holds the policies.
 use super::lapse::max_action;
 use super::pretrain::PretrainConfig;
 use crate::agent::{Agent, Progress, Report, StageInfo};
 use crate::config::section;
 use crate::error::{Result, ZooError};
 use serl_algos::backbones::ppo::PpoPolicy;
-use serl_algos::backbones::td3_bc::{self, Td3BcConfig, Td3BcPolicy};
-use serl_algos::lapse::offline::transitions;
+use serl_algos::backbones::td3_bc::{Td3BcConfig, Td3BcPolicy};
+use serl_algos::offline_baseline;
 use serl_evolutions::Dataset;
 use std::path::Path;
 use toml::Table;
@@ -64,25 +65,9 @@ impl Agent for OfflineAgent {
         }
     }
     fn adapt(&mut self, data: &Dataset, info: &StageInfo, progress: Progress) -> Result<Report> {
-        let cfg = Td3BcConfig {
-            seed: info.seed,
-            ..self.td3.clone()
-        };
-        let total = cfg.iterations.max(1) as f64;
-        let every = (cfg.iterations / 20).max(1);
-        let (p, log) = td3_bc::train(
-            &transitions(data, true)?,
-            self.max_action,
-            &cfg,
-            every,
-            &mut |r| progress("offline", r.iteration as f64 / total),
-        )?;
+        let (p, rep) =
+            offline_baseline::adapt(data, self.max_action, &self.td3, info.seed, progress)?;
         self.current = Some(p);
-        let mut rep = Report::new();
-        if let Some(l) = log.last() {
-            rep.insert("offline/critic_loss".into(), l.critic_loss as f64);
-            rep.insert("offline/bc_loss".into(), l.bc_loss as f64);
-        }
         Ok(rep)
     }
     fn save(&self, dir: &Path) -> Result<()> {
