@@ -215,14 +215,8 @@ fn t2(v: Vec<f32>, r: usize, c: usize, d: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v, [r, c]), d)
 }
 
-/// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
-pub fn train(
-    data: &Transitions,
-    max_action: f32,
-    cfg: &Td3BcConfig,
-    log_every: usize,
-    on_log: &mut dyn FnMut(&Td3BcLogRow),
-) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
+/// Refuses inconsistent or non-finite data and settings that cannot train.
+fn check_inputs(data: &Transitions, cfg: &Td3BcConfig) -> Result<()> {
     let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
     if n < 2
         || data.obs.len() != n * od
@@ -259,7 +253,12 @@ pub fn train(
             "TD3+BC: smoothing_weight must be finite and ≥ 0, smoothing_eps finite".into(),
         ));
     }
-    // State normalisation with the dataset's statistics.
+    Ok(())
+}
+
+/// The dataset's per-dimension state mean and std (+ 1e-3), TD3+BC's state normalisation.
+fn state_statistics(data: &Transitions) -> (Vec<f32>, Vec<f32>) {
+    let (n, od) = (data.len(), data.obs_dim);
     let mut mean = vec![0f32; od];
     let mut std = vec![0f32; od];
     for row in data.obs.chunks(od) {
@@ -273,6 +272,51 @@ pub fn train(
             .for_each(|(s, (v, m))| *s += (v - m).powi(2) / n as f32);
     }
     std.iter_mut().for_each(|s| *s = s.sqrt() + 1e-3);
+    (mean, std)
+}
+
+/// The smoothing term (Lapse Eq. 41): mean over the states `sub` of the largest
+/// ‖π(s + δ_k) − π(s)‖² over `k` perturbations δ_k drawn uniformly in the box ±`radius`
+/// (normalised units).
+fn smoothing_loss(
+    actor: &Mlp,
+    sub: Tensor<2>,
+    radius: &[f32],
+    k: usize,
+    max_action: f32,
+    rng: &mut StdRng,
+) -> Tensor<1> {
+    let [bs, od] = sub.dims();
+    let dev = sub.device();
+    let squash = |x: Tensor<2>| x.tanh() * max_action;
+    let delta: Vec<f32> = (0..k)
+        .flat_map(|_| {
+            radius
+                .iter()
+                .map(|r| rng.random_range(-1.0f32..=1.0) * r)
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    // Rows (i, k): state i perturbed by δ_k.
+    let tiled = sub.clone().unsqueeze_dim::<3>(1).repeat_dim(1, k);
+    let pert = tiled + t2(delta, k, od, &dev).unsqueeze_dim::<3>(0);
+    let pi_s = squash(actor.forward(sub)).unsqueeze_dim::<3>(1);
+    let ad = pi_s.dims()[2];
+    let pi_p = squash(actor.forward(pert.reshape([bs * k, od]))).reshape([bs, k, ad]);
+    (pi_p - pi_s).powi_scalar(2).sum_dim(2).max_dim(1).mean()
+}
+
+/// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
+pub fn train(
+    data: &Transitions,
+    max_action: f32,
+    cfg: &Td3BcConfig,
+    log_every: usize,
+    on_log: &mut dyn FnMut(&Td3BcLogRow),
+) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
+    check_inputs(data, cfg)?;
+    let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
+    let (mean, std) = state_statistics(data);
     let norm = |src: &[f32]| -> Vec<f32> {
         src.chunks(od)
             .flat_map(|r| {
@@ -369,20 +413,7 @@ pub fn train(
             if cfg.smoothing_weight > 0.0 && cfg.smoothing_samples > 0 {
                 let (bs, k) = (cfg.smoothing_batch.clamp(1, b), cfg.smoothing_samples);
                 let sub = t2(gather(&obs, od)[..bs * od].to_vec(), bs, od, &dev);
-                let delta: Vec<f32> = (0..k)
-                    .flat_map(|_| {
-                        smooth_radius
-                            .iter()
-                            .map(|r| rng.random_range(-1.0f32..=1.0) * r)
-                            .collect::<Vec<_>>()
-                    })
-                    .collect();
-                // Rows (i, k): state i perturbed by δ_k.
-                let tiled = sub.clone().unsqueeze_dim::<3>(1).repeat_dim(1, k);
-                let pert = tiled + t2(delta, k, od, &dev).unsqueeze_dim::<3>(0);
-                let pi_s = squash(actor.forward(sub)).unsqueeze_dim::<3>(1);
-                let pi_p = squash(actor.forward(pert.reshape([bs * k, od]))).reshape([bs, k, ad]);
-                let smooth = (pi_p - pi_s).powi_scalar(2).sum_dim(2).max_dim(1).mean();
+                let smooth = smoothing_loss(&actor, sub, &smooth_radius, k, max_action, &mut rng);
                 last.smoothing_loss = smooth.clone().into_scalar::<f32>();
                 actor_loss = actor_loss + smooth * cfg.smoothing_weight;
             }
