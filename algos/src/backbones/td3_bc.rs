@@ -306,22 +306,22 @@ fn smoothing_loss(
     (pi_p - pi_s).powi_scalar(2).sum_dim(2).max_dim(1).mean()
 }
 
-/// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
-pub fn train(
-    data: &Transitions,
-    max_action: f32,
+/// The data as the networks see it: states normalised with the dataset's `mean`/`std`, the
+/// actions (clipped to ±`max_action` with `clip_actions`), and the smoothing radius per
+/// normalised dimension (ε in raw units over std_j).
+fn normalised_data<'d>(
+    data: &'d Transitions,
     cfg: &Td3BcConfig,
-    log_every: usize,
-    on_log: &mut dyn FnMut(&Td3BcLogRow),
-) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
-    check_inputs(data, cfg)?;
-    let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
-    let (mean, std) = state_statistics(data);
+    max_action: f32,
+    mean: &[f32],
+    std: &[f32],
+) -> (Vec<f32>, Vec<f32>, std::borrow::Cow<'d, [f32]>, Vec<f32>) {
+    let (n, od) = (data.len(), data.obs_dim);
     let norm = |src: &[f32]| -> Vec<f32> {
         src.chunks(od)
             .flat_map(|r| {
                 r.iter()
-                    .zip(mean.iter().zip(&std))
+                    .zip(mean.iter().zip(std))
                     .map(|(v, (m, s))| (v - m) / s)
                     .collect::<Vec<_>>()
             })
@@ -340,9 +340,17 @@ pub fn train(
     let raw_eps =
         cfg.smoothing_eps * data.obs.iter().map(|v| v.abs()).sum::<f32>() / (n * od) as f32;
     let smooth_radius: Vec<f32> = std.iter().map(|s| raw_eps / s).collect();
+    (obs, next_obs, actions, smooth_radius)
+}
 
-    let dev = device().autodiff();
-    let mut rng = StdRng::seed_from_u64(cfg.seed);
+/// The actor and the twin critics, initialised from `rng` in that order (ReLU MLPs of `hidden`).
+fn init_nets(
+    cfg: &Td3BcConfig,
+    od: usize,
+    ad: usize,
+    dev: &Device,
+    rng: &mut StdRng,
+) -> (MlpConfig, Mlp, Critics) {
     let sizes = |i: usize, o: usize| {
         std::iter::once(i)
             .chain(cfg.hidden.iter().copied())
@@ -351,13 +359,68 @@ pub fn train(
     };
     let actor_cfg = MlpConfig::new(sizes(od, ad), Activation::Relu);
     let critic_cfg = MlpConfig::new(sizes(od + ad, 1), Activation::Relu);
-    let mut actor = actor_cfg.init(&dev, &mut rng);
-    let mut critics = Critics {
-        q1: critic_cfg.init(&dev, &mut rng),
-        q2: critic_cfg.init(&dev, &mut rng),
+    let actor = actor_cfg.init(dev, rng);
+    let critics = Critics {
+        q1: critic_cfg.init(dev, rng),
+        q2: critic_cfg.init(dev, rng),
     };
-    let mut actor_t = actor.clone();
-    let (mut q1_t, mut q2_t) = (critics.q1.clone(), critics.q2.clone());
+    (actor_cfg, actor, critics)
+}
+
+/// The target networks, Polyak-averaged after every delayed actor step.
+struct Targets {
+    actor: Mlp,
+    q1: Mlp,
+    q2: Mlp,
+}
+
+/// TD3's critic target (Fujimoto et al. 2018): y = r + γ (1 − d) min_i Q_i′(s′, ã′), ã′ the
+/// target actor's action plus clipped Gaussian noise (target-policy smoothing), detached.
+fn td_target(
+    t: &Targets,
+    s2: Tensor<2>,
+    r: Tensor<2>,
+    not_done: Tensor<2>,
+    cfg: &Td3BcConfig,
+    max_action: f32,
+    rng: &mut StdRng,
+) -> Tensor<2> {
+    let pi2 = t.actor.forward(s2.clone()).tanh() * max_action;
+    let [b, ad] = pi2.dims();
+    let noise: Vec<f32> = (0..b * ad)
+        .map(|_| {
+            let z: f32 = StandardNormal.sample(rng);
+            (z * cfg.policy_noise * max_action)
+                .clamp(-cfg.noise_clip * max_action, cfg.noise_clip * max_action)
+        })
+        .collect();
+    let a2 = (pi2 + t2(noise, b, ad, &s2.device())).clamp(-max_action, max_action);
+    let sa2 = Tensor::cat(vec![s2, a2], 1);
+    let target_q = t.q1.forward(sa2.clone()).min_pair(t.q2.forward(sa2));
+    (r + not_done * target_q * cfg.gamma).detach()
+}
+
+/// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
+pub fn train(
+    data: &Transitions,
+    max_action: f32,
+    cfg: &Td3BcConfig,
+    log_every: usize,
+    on_log: &mut dyn FnMut(&Td3BcLogRow),
+) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
+    check_inputs(data, cfg)?;
+    let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
+    let (mean, std) = state_statistics(data);
+    let (obs, next_obs, actions, smooth_radius) =
+        normalised_data(data, cfg, max_action, &mean, &std);
+    let dev = device().autodiff();
+    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let (actor_cfg, mut actor, mut critics) = init_nets(cfg, od, ad, &dev, &mut rng);
+    let mut targets = Targets {
+        actor: actor.clone(),
+        q1: critics.q1.clone(),
+        q2: critics.q2.clone(),
+    };
     let mut actor_opt = AdamConfig::new().init();
     let mut critic_opt = AdamConfig::new().init();
     let squash = |x: Tensor<2>| x.tanh() * max_action;
@@ -385,18 +448,7 @@ pub fn train(
             &dev,
         );
         // Critic step.
-        let noise: Vec<f32> = (0..b * ad)
-            .map(|_| {
-                let z: f32 = StandardNormal.sample(&mut rng);
-                (z * cfg.policy_noise * max_action)
-                    .clamp(-cfg.noise_clip * max_action, cfg.noise_clip * max_action)
-            })
-            .collect();
-        let a2 = (squash(actor_t.forward(s2.clone())) + t2(noise, b, ad, &dev))
-            .clamp(-max_action, max_action);
-        let sa2 = Tensor::cat(vec![s2, a2], 1);
-        let target_q = q1_t.forward(sa2.clone()).min_pair(q2_t.forward(sa2));
-        let y = (r + not_done * target_q * cfg.gamma).detach();
+        let y = td_target(&targets, s2, r, not_done, cfg, max_action, &mut rng);
         let sa = Tensor::cat(vec![s.clone(), a.clone()], 1);
         let (c1, c2) = (critics.q1.forward(sa.clone()), critics.q2.forward(sa));
         let critic_loss = (c1 - y.clone()).powi_scalar(2).mean() + (c2 - y).powi_scalar(2).mean();
@@ -421,9 +473,9 @@ pub fn train(
             last.bc_loss = bc.into_scalar::<f32>();
             let grads = GradientsParams::from_grads(actor_loss.backward(), &actor);
             actor = actor_opt.step(cfg.learning_rate, actor, grads);
-            actor_t.polyak_from(&actor, cfg.tau);
-            q1_t.polyak_from(&critics.q1, cfg.tau);
-            q2_t.polyak_from(&critics.q2, cfg.tau);
+            targets.actor.polyak_from(&actor, cfg.tau);
+            targets.q1.polyak_from(&critics.q1, cfg.tau);
+            targets.q2.polyak_from(&critics.q2, cfg.tau);
         }
         if log_every > 0 && it % log_every == 0 {
             last.iteration = it;
