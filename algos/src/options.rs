@@ -9,6 +9,7 @@
 use crate::backbones::td3_bc::Td3BcConfig;
 use crate::lapse::LapseConfig;
 use crate::lapse::reconstruction::ReconConfig;
+use crate::pi0::PretrainConfig;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
@@ -182,6 +183,42 @@ impl Options for ReconConfig {
     }
 }
 
+impl Options for PretrainConfig {
+    fn help() -> Vec<OptionHelp> {
+        vec![
+            OptionHelp::new(
+                "algo",
+                "string",
+                "`wocar-ppo` (the paper, Eq. 5) or `ppo` (--no-robust)",
+            ),
+            OptionHelp::new(
+                "steps",
+                "integer",
+                "environment steps of π_0's training in M_0",
+            ),
+            OptionHelp::new("num_steps", "integer", "steps per rollout"),
+            OptionHelp::new("num_minibatches", "integer", "minibatches per rollout"),
+            OptionHelp::new("update_epochs", "integer", "epochs over each rollout"),
+        ]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if !matches!(self.algo.as_str(), "wocar-ppo" | "ppo") {
+            return Err(format!("algo `{}`: expected wocar-ppo or ppo", self.algo));
+        }
+        check_positive("steps", self.steps)?;
+        check_positive("num_steps", self.num_steps)?;
+        check_positive("num_minibatches", self.num_minibatches)?;
+        check_positive("update_epochs", self.update_epochs)?;
+        if !self.num_steps.is_multiple_of(self.num_minibatches) || self.num_steps > self.steps {
+            return Err(format!(
+                "num_steps = {} must be a multiple of num_minibatches = {} and at most steps = {}",
+                self.num_steps, self.num_minibatches, self.steps
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Options for LapseConfig {
     fn help() -> Vec<OptionHelp> {
         let mut v = vec![
@@ -270,6 +307,7 @@ mod tests {
         complete::<Td3BcConfig>();
         complete::<ReconConfig>();
         complete::<LapseConfig>();
+        complete::<PretrainConfig>();
     }
 
     #[test]

@@ -215,25 +215,8 @@ fn t2(v: Vec<f32>, r: usize, c: usize, d: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v, [r, c]), d)
 }
 
-/// The policy-smoothing term of Eq. 41, E_s max_k ‖π(s) − π(s + δ_k)‖², from the actions:
-/// `clean` [batch, act_dim] holds π(s) for each state, `perturbed` [batch, K, act_dim] holds
-/// π(s + δ_k) for its K perturbations; the result is a one-element tensor (differentiable).
-pub fn smoothing_term(clean: Tensor<2>, perturbed: Tensor<3>) -> Tensor<1> {
-    (perturbed - clean.unsqueeze_dim::<3>(1))
-        .powi_scalar(2)
-        .sum_dim(2)
-        .max_dim(1)
-        .mean()
-}
-
-/// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
-pub fn train(
-    data: &Transitions,
-    max_action: f32,
-    cfg: &Td3BcConfig,
-    log_every: usize,
-    on_log: &mut dyn FnMut(&Td3BcLogRow),
-) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
+/// Refuses inconsistent or non-finite data and settings that cannot train.
+fn check_inputs(data: &Transitions, cfg: &Td3BcConfig) -> Result<()> {
     let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
     if n < 2
         || data.obs.len() != n * od
@@ -270,7 +253,12 @@ pub fn train(
             "TD3+BC: smoothing_weight must be finite and ≥ 0, smoothing_eps finite".into(),
         ));
     }
-    // State normalisation with the dataset's statistics.
+    Ok(())
+}
+
+/// The dataset's per-dimension state mean and std (+ 1e-3), TD3+BC's state normalisation.
+fn state_statistics(data: &Transitions) -> (Vec<f32>, Vec<f32>) {
+    let (n, od) = (data.len(), data.obs_dim);
     let mut mean = vec![0f32; od];
     let mut std = vec![0f32; od];
     for row in data.obs.chunks(od) {
@@ -284,11 +272,67 @@ pub fn train(
             .for_each(|(s, (v, m))| *s += (v - m).powi(2) / n as f32);
     }
     std.iter_mut().for_each(|s| *s = s.sqrt() + 1e-3);
+    (mean, std)
+}
+
+/// The smoothing term (Lapse Eq. 41): mean over the states `sub` of the largest
+/// ‖π(s + δ_k) − π(s)‖² over `k` perturbations δ_k drawn uniformly in the box ±`radius`
+/// (normalised units).
+fn smoothing_loss(
+    actor: &Mlp,
+    sub: Tensor<2>,
+    radius: &[f32],
+    k: usize,
+    max_action: f32,
+    rng: &mut StdRng,
+) -> Tensor<1> {
+    let [bs, od] = sub.dims();
+    let dev = sub.device();
+    let squash = |x: Tensor<2>| x.tanh() * max_action;
+    let delta: Vec<f32> = (0..k)
+        .flat_map(|_| {
+            radius
+                .iter()
+                .map(|r| rng.random_range(-1.0f32..=1.0) * r)
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    // Rows (i, k): state i perturbed by δ_k.
+    let tiled = sub.clone().unsqueeze_dim::<3>(1).repeat_dim(1, k);
+    let pert = tiled + t2(delta, k, od, &dev).unsqueeze_dim::<3>(0);
+    let pi_s = squash(actor.forward(sub));
+    let ad = pi_s.dims()[1];
+    let pi_p = squash(actor.forward(pert.reshape([bs * k, od]))).reshape([bs, k, ad]);
+    smoothing_term(pi_s, pi_p)
+}
+
+/// The policy-smoothing term of Eq. 41, E_s max_k ‖π(s) − π(s + δ_k)‖², from the actions:
+/// `clean` [batch, act_dim] holds π(s) for each state, `perturbed` [batch, K, act_dim] holds
+/// π(s + δ_k) for its K perturbations; the result is a one-element tensor (differentiable).
+pub fn smoothing_term(clean: Tensor<2>, perturbed: Tensor<3>) -> Tensor<1> {
+    (perturbed - clean.unsqueeze_dim::<3>(1))
+        .powi_scalar(2)
+        .sum_dim(2)
+        .max_dim(1)
+        .mean()
+}
+
+/// The data as the networks see it: states normalised with the dataset's `mean`/`std`, the
+/// actions (clipped to ±`max_action` with `clip_actions`), and the smoothing radius per
+/// normalised dimension (ε in raw units over std_j).
+fn normalised_data<'d>(
+    data: &'d Transitions,
+    cfg: &Td3BcConfig,
+    max_action: f32,
+    mean: &[f32],
+    std: &[f32],
+) -> (Vec<f32>, Vec<f32>, std::borrow::Cow<'d, [f32]>, Vec<f32>) {
+    let (n, od) = (data.len(), data.obs_dim);
     let norm = |src: &[f32]| -> Vec<f32> {
         src.chunks(od)
             .flat_map(|r| {
                 r.iter()
-                    .zip(mean.iter().zip(&std))
+                    .zip(mean.iter().zip(std))
                     .map(|(v, (m, s))| (v - m) / s)
                     .collect::<Vec<_>>()
             })
@@ -307,9 +351,17 @@ pub fn train(
     let raw_eps =
         cfg.smoothing_eps * data.obs.iter().map(|v| v.abs()).sum::<f32>() / (n * od) as f32;
     let smooth_radius: Vec<f32> = std.iter().map(|s| raw_eps / s).collect();
+    (obs, next_obs, actions, smooth_radius)
+}
 
-    let dev = device().autodiff();
-    let mut rng = StdRng::seed_from_u64(cfg.seed);
+/// The actor and the twin critics, initialised from `rng` in that order (ReLU MLPs of `hidden`).
+fn init_nets(
+    cfg: &Td3BcConfig,
+    od: usize,
+    ad: usize,
+    dev: &Device,
+    rng: &mut StdRng,
+) -> (MlpConfig, Mlp, Critics) {
     let sizes = |i: usize, o: usize| {
         std::iter::once(i)
             .chain(cfg.hidden.iter().copied())
@@ -318,13 +370,68 @@ pub fn train(
     };
     let actor_cfg = MlpConfig::new(sizes(od, ad), Activation::Relu);
     let critic_cfg = MlpConfig::new(sizes(od + ad, 1), Activation::Relu);
-    let mut actor = actor_cfg.init(&dev, &mut rng);
-    let mut critics = Critics {
-        q1: critic_cfg.init(&dev, &mut rng),
-        q2: critic_cfg.init(&dev, &mut rng),
+    let actor = actor_cfg.init(dev, rng);
+    let critics = Critics {
+        q1: critic_cfg.init(dev, rng),
+        q2: critic_cfg.init(dev, rng),
     };
-    let mut actor_t = actor.clone();
-    let (mut q1_t, mut q2_t) = (critics.q1.clone(), critics.q2.clone());
+    (actor_cfg, actor, critics)
+}
+
+/// The target networks, Polyak-averaged after every delayed actor step.
+struct Targets {
+    actor: Mlp,
+    q1: Mlp,
+    q2: Mlp,
+}
+
+/// TD3's critic target (Fujimoto et al. 2018): y = r + γ (1 − d) min_i Q_i′(s′, ã′), ã′ the
+/// target actor's action plus clipped Gaussian noise (target-policy smoothing), detached.
+fn td_target(
+    t: &Targets,
+    s2: Tensor<2>,
+    r: Tensor<2>,
+    not_done: Tensor<2>,
+    cfg: &Td3BcConfig,
+    max_action: f32,
+    rng: &mut StdRng,
+) -> Tensor<2> {
+    let pi2 = t.actor.forward(s2.clone()).tanh() * max_action;
+    let [b, ad] = pi2.dims();
+    let noise: Vec<f32> = (0..b * ad)
+        .map(|_| {
+            let z: f32 = StandardNormal.sample(rng);
+            (z * cfg.policy_noise * max_action)
+                .clamp(-cfg.noise_clip * max_action, cfg.noise_clip * max_action)
+        })
+        .collect();
+    let a2 = (pi2 + t2(noise, b, ad, &s2.device())).clamp(-max_action, max_action);
+    let sa2 = Tensor::cat(vec![s2, a2], 1);
+    let target_q = t.q1.forward(sa2.clone()).min_pair(t.q2.forward(sa2));
+    (r + not_done * target_q * cfg.gamma).detach()
+}
+
+/// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
+pub fn train(
+    data: &Transitions,
+    max_action: f32,
+    cfg: &Td3BcConfig,
+    log_every: usize,
+    on_log: &mut dyn FnMut(&Td3BcLogRow),
+) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
+    check_inputs(data, cfg)?;
+    let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
+    let (mean, std) = state_statistics(data);
+    let (obs, next_obs, actions, smooth_radius) =
+        normalised_data(data, cfg, max_action, &mean, &std);
+    let dev = device().autodiff();
+    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let (actor_cfg, mut actor, mut critics) = init_nets(cfg, od, ad, &dev, &mut rng);
+    let mut targets = Targets {
+        actor: actor.clone(),
+        q1: critics.q1.clone(),
+        q2: critics.q2.clone(),
+    };
     let mut actor_opt = AdamConfig::new().init();
     let mut critic_opt = AdamConfig::new().init();
     let squash = |x: Tensor<2>| x.tanh() * max_action;
@@ -352,18 +459,7 @@ pub fn train(
             &dev,
         );
         // Critic step.
-        let noise: Vec<f32> = (0..b * ad)
-            .map(|_| {
-                let z: f32 = StandardNormal.sample(&mut rng);
-                (z * cfg.policy_noise * max_action)
-                    .clamp(-cfg.noise_clip * max_action, cfg.noise_clip * max_action)
-            })
-            .collect();
-        let a2 = (squash(actor_t.forward(s2.clone())) + t2(noise, b, ad, &dev))
-            .clamp(-max_action, max_action);
-        let sa2 = Tensor::cat(vec![s2, a2], 1);
-        let target_q = q1_t.forward(sa2.clone()).min_pair(q2_t.forward(sa2));
-        let y = (r + not_done * target_q * cfg.gamma).detach();
+        let y = td_target(&targets, s2, r, not_done, cfg, max_action, &mut rng);
         let sa = Tensor::cat(vec![s.clone(), a.clone()], 1);
         let (c1, c2) = (critics.q1.forward(sa.clone()), critics.q2.forward(sa));
         let critic_loss = (c1 - y.clone()).powi_scalar(2).mean() + (c2 - y).powi_scalar(2).mean();
@@ -380,20 +476,7 @@ pub fn train(
             if cfg.smoothing_weight > 0.0 && cfg.smoothing_samples > 0 {
                 let (bs, k) = (cfg.smoothing_batch.clamp(1, b), cfg.smoothing_samples);
                 let sub = t2(gather(&obs, od)[..bs * od].to_vec(), bs, od, &dev);
-                let delta: Vec<f32> = (0..k)
-                    .flat_map(|_| {
-                        smooth_radius
-                            .iter()
-                            .map(|r| rng.random_range(-1.0f32..=1.0) * r)
-                            .collect::<Vec<_>>()
-                    })
-                    .collect();
-                // Rows (i, k): state i perturbed by δ_k.
-                let tiled = sub.clone().unsqueeze_dim::<3>(1).repeat_dim(1, k);
-                let pert = tiled + t2(delta, k, od, &dev).unsqueeze_dim::<3>(0);
-                let pi_s = squash(actor.forward(sub));
-                let pi_p = squash(actor.forward(pert.reshape([bs * k, od]))).reshape([bs, k, ad]);
-                let smooth = smoothing_term(pi_s, pi_p);
+                let smooth = smoothing_loss(&actor, sub, &smooth_radius, k, max_action, &mut rng);
                 last.smoothing_loss = smooth.clone().into_scalar::<f32>();
                 actor_loss = actor_loss + smooth * cfg.smoothing_weight;
             }
@@ -401,9 +484,9 @@ pub fn train(
             last.bc_loss = bc.into_scalar::<f32>();
             let grads = GradientsParams::from_grads(actor_loss.backward(), &actor);
             actor = actor_opt.step(cfg.learning_rate, actor, grads);
-            actor_t.polyak_from(&actor, cfg.tau);
-            q1_t.polyak_from(&critics.q1, cfg.tau);
-            q2_t.polyak_from(&critics.q2, cfg.tau);
+            targets.actor.polyak_from(&actor, cfg.tau);
+            targets.q1.polyak_from(&critics.q1, cfg.tau);
+            targets.q2.polyak_from(&critics.q2, cfg.tau);
         }
         if log_every > 0 && it % log_every == 0 {
             last.iteration = it;
