@@ -26,19 +26,22 @@ pub mod train_checkpoint;
 pub mod wocar_ppo;
 
 use crate::error::{AlgoError, Result};
+use serl_envs::wrappers::ClipAction;
 use serl_envs::{Action, Env};
 
 /// Undiscounted returns of `episodes` episodes (reset seeds `seed`, `seed + 1`, …) with actions
-/// from `act` on the raw vector observation, clipped to the action space before the step — the
-/// `ClipAction` wrapper CleanRL trains and evaluates PPO under (a Gaussian policy's mean may leave
-/// the box; MuJoCo clamps the control anyway, but the env's control cost is computed on the action
-/// it is given, so an unclipped mean would be charged for force it never applies).
+/// from `act` on the raw vector observation, executed under `ClipAction` — the wrapper CleanRL
+/// trains and evaluates PPO under (a Gaussian policy's mean may leave the box; MuJoCo clamps the
+/// control anyway, but the env's control cost is computed on the action it is given, so an
+/// unclipped mean would be charged for force it never applies). The same wrapper clips the
+/// protocol's evaluation and data collection.
 pub fn evaluate_with(
     env: &mut dyn Env,
     episodes: usize,
     seed: u64,
     act: &mut dyn FnMut(&[f64]) -> Vec<f32>,
 ) -> Result<Vec<f64>> {
+    let mut env = ClipAction::new(env);
     let mut out = Vec::with_capacity(episodes);
     for ep in 0..episodes {
         let (mut obs, _) = env.reset(Some(seed + ep as u64))?;
@@ -47,11 +50,7 @@ pub fn evaluate_with(
             let v = obs.as_vector().ok_or_else(|| {
                 AlgoError::Invalid("this algorithm needs vector observations".into())
             })?;
-            let mut a = act(v);
-            if let Some(b) = env.action_space().as_box() {
-                b.clip_f32(&mut a);
-            }
-            let s = env.step(&Action::Continuous(a))?;
+            let s = env.step(&Action::Continuous(act(v)))?;
             total += s.reward;
             if s.done() {
                 break;
