@@ -302,7 +302,7 @@ pub fn report(a: &ReportArgs) -> Result<()> {
     }
     print!("{}", table.markdown());
     if let Some(p) = &a.plot {
-        let groups: Vec<(String, Vec<(String, f64, f64)>)> = table
+        let groups: Vec<plot::BarGroup> = table
             .envs
             .iter()
             .map(|e| {

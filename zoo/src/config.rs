@@ -7,6 +7,7 @@
 //! suggested, invalid values with the section's own message.
 use crate::error::{Result, ZooError};
 use crate::method::Section;
+use serl_algos::options::Options;
 use toml::{Table, Value};
 
 /// Deep-merges `over` into `base` (tables merge key by key, everything else is replaced).
@@ -93,13 +94,29 @@ pub fn set(table: &mut Table, assignment: &str) -> Result<()> {
 
 /// Reads `table[key]` (or an empty table) into `T`. Keys and values were checked against the
 /// method's schema by [`check`] before any agent is made; this is the typed read.
-pub fn section<T: serde::de::DeserializeOwned>(table: &Table, key: &str) -> Result<T> {
+pub fn section<T: Options>(table: &Table, key: &str) -> Result<T> {
     let v = table
         .get(key)
         .cloned()
         .unwrap_or_else(|| Value::Table(Table::new()));
-    v.try_into()
-        .map_err(|e: toml::de::Error| ZooError::Config(format!("[{key}]: {}", e.message())))
+    typed(&v).map_err(|e| ZooError::Config(format!("[{key}]: {e}")))
+}
+
+/// `T` from a section's table laid over `T::default()` key by key (nested tables too), so that a
+/// key the table leaves out keeps the struct's own default at every depth — e.g. Lapse's
+/// `[lapse.offline]` keeps Lapse's smoothing weight, not plain TD3+BC's.
+pub fn typed<T: Options>(v: &Value) -> std::result::Result<T, String> {
+    let mut full = match Value::try_from(T::default()) {
+        Ok(Value::Table(t)) => t,
+        _ => Table::new(),
+    };
+    match v {
+        Value::Table(t) => merge(&mut full, t),
+        other => return Err(format!("expected a table, got `{other}`")),
+    }
+    Value::Table(full)
+        .try_into()
+        .map_err(|e: toml::de::Error| e.message().to_string())
 }
 
 /// Checks a resolved config against the schema of `sections`, before any work is spent: every
@@ -133,13 +150,17 @@ pub fn check(table: &Table, sections: &[Section], method: &str) -> Result<()> {
 fn check_keys(t: &Table, prefix: &str, known: &[String], section: &str) -> Result<()> {
     for (k, v) in t {
         let path = format!("{prefix}{k}");
-        if known.iter().any(|x| *x == path) {
+        if known.contains(&path) {
             continue;
         }
         let inner = format!("{path}.");
-        if let Some(sub) = v.as_table()
-            && known.iter().any(|x| x.starts_with(&inner))
-        {
+        if known.iter().any(|x| x.starts_with(&inner)) {
+            let Some(sub) = v.as_table() else {
+                return Err(ZooError::Config(format!(
+                    "`{section}.{path}` is a table of options ([{section}.{path}]), not a value; \
+                     `serl-bench describe` lists its keys"
+                )));
+            };
             check_keys(sub, &inner, known, section)?;
             continue;
         }
@@ -159,4 +180,52 @@ pub fn fnv1a(text: &str) -> u64 {
     text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serl_algos::lapse::LapseConfig;
+
+    #[test]
+    fn keys_left_out_keep_the_structs_own_defaults_at_every_depth() {
+        let t = parse(
+            "[lapse.offline]\niterations = 5\n[lapse.recon]\np = 1\n",
+            "t",
+        )
+        .unwrap();
+        let c: LapseConfig = section(&t, "lapse").unwrap();
+        assert_eq!((c.offline.iterations, c.recon.p), (5, 1));
+        // Lapse's TD3+BC keeps its smoothing weight, not plain TD3+BC's 0.
+        assert_eq!(c.offline.smoothing_weight, 0.1);
+        assert_eq!(c.beta_max, 2.5);
+        let e = section::<LapseConfig>(&parse("lapse = 3\n", "t").unwrap(), "lapse").unwrap_err();
+        assert!(e.to_string().contains("expected a table"), "{e}");
+    }
+
+    #[test]
+    fn unknown_sections_and_keys_get_the_nearest_schema_key() {
+        let sections = crate::agents::lapse_method().sections;
+        let sections: Vec<_> =
+            std::iter::once(Section::of::<crate::protocol::ProtocolConfig>("protocol"))
+                .chain(sections)
+                .collect();
+        let check_text = |text: &str| check(&parse(text, "t").unwrap(), &sections, "lapse");
+        assert!(check_text("[lapse.recon]\niterations = 5\n").is_ok());
+        let e = check_text("[lapce]\nx = 1\n").unwrap_err().to_string();
+        assert!(
+            e.contains("unknown section `[lapce]` (did you mean `lapse`?)"),
+            "{e}"
+        );
+        let e = check_text("[lapse.recon]\nbatch = 5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("did you mean `lapse.recon.batch_size`"), "{e}");
+        let e = check_text("[lapse]\nrecon = 5\n").unwrap_err().to_string();
+        assert!(e.contains("`lapse.recon` is a table of options"), "{e}");
+        let e = check_text("[pretrain]\nsteps = \"many\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("[pretrain]"), "{e}");
+    }
 }

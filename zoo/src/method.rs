@@ -26,10 +26,7 @@ fn defaults_of<T: Options>() -> Value {
 }
 
 fn check_of<T: Options>(v: &Value) -> std::result::Result<(), String> {
-    let t: T = v.clone().try_into().map_err(|e: toml::de::Error| {
-        e.to_string().lines().next().unwrap_or_default().to_string()
-    })?;
-    t.validate()
+    crate::config::typed::<T>(v)?.validate()
 }
 
 impl Section {

@@ -20,9 +20,10 @@ use std::collections::BTreeMap;
 #[serde(default, deny_unknown_fields)]
 pub struct LapseConfig {
     pub recon: ReconConfig,
-    /// TD3+BC for π^off; keys not given keep Lapse's values ([`offline::lapse_td3_bc`]), not plain
-    /// TD3+BC's. `alpha` is replaced by β_{n+1} at every stage.
-    #[serde(deserialize_with = "offline::lapse_td3_bc_over")]
+    /// TD3+BC for π^off, Lapse's settings by default ([`offline::lapse_td3_bc`]); `alpha` is
+    /// replaced by β_{n+1} at every stage. The zoo reads a run config's `[lapse]` over
+    /// `LapseConfig::default()` key by key, so keys a run leaves out keep Lapse's values (the
+    /// smoothing weight 0.1), not plain TD3+BC's.
     pub offline: Td3BcConfig,
     /// β_max and τ of β_{n+1} = β_max(1 − exp(−τ n)) (§3.2, with Eq. 6–7).
     pub beta_max: f32,

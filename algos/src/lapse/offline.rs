@@ -22,22 +22,6 @@ pub fn lapse_td3_bc() -> Td3BcConfig {
     }
 }
 
-/// Deserialises a partial `[lapse.offline]` table over [`lapse_td3_bc`] (so that a missing key
-/// keeps Lapse's value, e.g. the smoothing weight 0.1), unknown keys still refused.
-pub fn lapse_td3_bc_over<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Td3BcConfig, D::Error> {
-    use serde::Deserialize;
-    let given = serde_json::Value::deserialize(d)?;
-    let mut base = serde_json::to_value(lapse_td3_bc()).expect("json");
-    if let (Some(b), Some(g)) = (base.as_object_mut(), given.as_object()) {
-        for (k, v) in g {
-            b.insert(k.clone(), v.clone());
-        }
-    } else {
-        return Err(serde::de::Error::custom("[lapse.offline] must be a table"));
-    }
-    serde_json::from_value(base).map_err(serde::de::Error::custom)
-}
-
 fn f32s(c: &Column, what: &str) -> Result<Vec<f32>> {
     match c {
         Column::F64(v) => Ok(v.iter().map(|&x| x as f32).collect()),
