@@ -3,18 +3,8 @@
 //! suggestion, invalid values (a zero-width layer) with a clear message, and none of it panics or
 //! trains π_0 first. `describe` lists every option with its default, and a method's switches
 //! belong to it alone.
-use std::path::PathBuf;
-use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_serl-bench"))
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("serl-bench-schema-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+mod support;
+use support::{bin, scratch};
 
 /// Runs the main job with `args` in a scratch folder; returns (success, stderr, seconds).
 fn main_job(args: &[&str]) -> (bool, String, f64) {

@@ -196,67 +196,48 @@ pub trait Env: Send {
     }
 }
 
-impl<E: Env + ?Sized> Env for Box<E> {
-    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
-        (**self).reset(seed)
-    }
-    fn step(&mut self, action: &Action) -> Result<Step> {
-        (**self).step(action)
-    }
-    fn observation_space(&self) -> &Space {
-        (**self).observation_space()
-    }
-    fn action_space(&self) -> &Space {
-        (**self).action_space()
-    }
-    fn id(&self) -> &str {
-        (**self).id()
-    }
-    fn sensor_panel(&self) -> &[SensorGroup] {
-        (**self).sensor_panel()
-    }
-    fn read_sensors(&self, groups: &[usize], out: &mut Vec<f64>) -> Result<()> {
-        (**self).read_sensors(groups, out)
-    }
-    fn set_physics_state(&mut self, state: &PhysicsState) -> Result<Obs> {
-        (**self).set_physics_state(state)
-    }
-    fn physics_state(&self) -> Result<PhysicsState> {
-        (**self).physics_state()
-    }
+/// `impl Env` for a pointer type that derefs to an env, forwarding every method.
+macro_rules! forward_pointer_env {
+    ($(#[$doc:meta])* $ty:ty) => {
+        $(#[$doc])*
+        impl<E: Env + ?Sized> Env for $ty {
+            fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
+                (**self).reset(seed)
+            }
+            fn step(&mut self, action: &Action) -> Result<Step> {
+                (**self).step(action)
+            }
+            fn observation_space(&self) -> &Space {
+                (**self).observation_space()
+            }
+            fn action_space(&self) -> &Space {
+                (**self).action_space()
+            }
+            fn id(&self) -> &str {
+                (**self).id()
+            }
+            fn sensor_panel(&self) -> &[SensorGroup] {
+                (**self).sensor_panel()
+            }
+            fn read_sensors(&self, groups: &[usize], out: &mut Vec<f64>) -> Result<()> {
+                (**self).read_sensors(groups, out)
+            }
+            fn set_physics_state(&mut self, state: &PhysicsState) -> Result<Obs> {
+                (**self).set_physics_state(state)
+            }
+            fn physics_state(&self) -> Result<PhysicsState> {
+                (**self).physics_state()
+            }
+        }
+    };
 }
 
-/// A borrowed env is an env, so wrappers can be put around one for a while
-/// (`ClipAction::new(&mut *env)`).
-impl<E: Env + ?Sized> Env for &mut E {
-    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
-        (**self).reset(seed)
-    }
-    fn step(&mut self, action: &Action) -> Result<Step> {
-        (**self).step(action)
-    }
-    fn observation_space(&self) -> &Space {
-        (**self).observation_space()
-    }
-    fn action_space(&self) -> &Space {
-        (**self).action_space()
-    }
-    fn id(&self) -> &str {
-        (**self).id()
-    }
-    fn sensor_panel(&self) -> &[SensorGroup] {
-        (**self).sensor_panel()
-    }
-    fn read_sensors(&self, groups: &[usize], out: &mut Vec<f64>) -> Result<()> {
-        (**self).read_sensors(groups, out)
-    }
-    fn set_physics_state(&mut self, state: &PhysicsState) -> Result<Obs> {
-        (**self).set_physics_state(state)
-    }
-    fn physics_state(&self) -> Result<PhysicsState> {
-        (**self).physics_state()
-    }
-}
+forward_pointer_env!(Box<E>);
+forward_pointer_env!(
+    /// A borrowed env is an env, so wrappers can be put around one for a while
+    /// (`ClipAction::new(&mut *env)`).
+    &mut E
+);
 
 /// Index of the panel group called `name`, or a typed error with the closest name.
 pub fn sensor_index(panel: &[SensorGroup], name: &str) -> Result<usize> {

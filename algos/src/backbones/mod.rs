@@ -29,6 +29,13 @@ use crate::error::{AlgoError, Result};
 use serl_envs::wrappers::ClipAction;
 use serl_envs::{Action, Env};
 
+/// The rows `rows` of a row-major buffer of `width` values per row, concatenated (a minibatch).
+pub fn gather_rows(src: &[f32], width: usize, rows: &[usize]) -> Vec<f32> {
+    rows.iter()
+        .flat_map(|&i| src[i * width..(i + 1) * width].iter().copied())
+        .collect()
+}
+
 /// Undiscounted returns of `episodes` episodes (reset seeds `seed`, `seed + 1`, …) with actions
 /// from `act` on the raw vector observation, executed under `ClipAction` — the wrapper CleanRL
 /// trains and evaluates PPO under (a Gaussian policy's mean may leave the box; MuJoCo clamps the

@@ -579,12 +579,7 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
     ) -> (Tensor<1>, [f32; 5]) {
         let (cfg, dev, od, ad) = (self.cfg, &self.train_dev, self.obs_dim, self.act_dim);
         let b = chunk.len();
-        let gather = |src: &[f32], w: usize| -> Vec<f32> {
-            chunk
-                .iter()
-                .flat_map(|&i| src[i * w..(i + 1) * w].iter().copied())
-                .collect()
-        };
+        let gather = |src: &[f32], w: usize| super::gather_rows(src, w, chunk);
         let obs = gather(&buf.obs, od);
         let o = t2(obs.clone(), b, od, dev);
         let a = t2(gather(&buf.act, ad), b, ad, dev);

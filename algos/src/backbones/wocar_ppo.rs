@@ -417,12 +417,7 @@ impl WocarState {
             idx.shuffle(&mut self.rng);
             for chunk in idx.chunks(mb) {
                 let b = chunk.len();
-                let gather = |src: &[f32], w: usize| -> Vec<f32> {
-                    chunk
-                        .iter()
-                        .flat_map(|&i| src[i * w..(i + 1) * w].iter().copied())
-                        .collect()
-                };
+                let gather = |src: &[f32], w: usize| super::gather_rows(src, w, chunk);
                 let s2 = t2(gather(batch.next_obs, od), b, od, &plain);
                 let q_w = to_vec(q_of(
                     &self.q_target,
