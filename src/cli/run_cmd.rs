@@ -86,7 +86,8 @@ fn timestamp() -> String {
 pub fn run(zoo: &Zoo, a: &RunArgs) -> Result<()> {
     let Some(algo) = a.algo.as_deref() else {
         bail!(
-            "give an algorithm: `serl-bench --algo lapse --env hopper` (algorithms: {}), or a subcommand (`serl-bench --help`)",
+            "give an algorithm: `serl-bench --algo {} --env hopper` (algorithms: {}), or a subcommand (`serl-bench --help`)",
+            zoo.names().first().copied().unwrap_or("NAME"),
             zoo.names().join(", ")
         );
     };
