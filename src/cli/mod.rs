@@ -2,6 +2,7 @@
 mod data_cmd;
 mod env_cmd;
 mod plot_cmd;
+mod plugin_cmd;
 pub mod run_cmd;
 mod train_cmd;
 
@@ -26,6 +27,7 @@ use clap::{Parser, Subcommand};
 ///   serl-bench list evolutions
 ///   serl-bench env describe --env hopper --schedule paper --seed 0
 ///   serl-bench data collect --env hopper --schedule paper --stage 1 --out d1.npz
+///   serl-bench plugin new ../my-algo
 #[derive(Parser, Debug)]
 #[command(
     name = "serl-bench",
@@ -63,6 +65,9 @@ pub enum Command {
     /// Datasets D_n of paired observations: collect and inspect them.
     #[command(subcommand)]
     Data(data_cmd::DataCommand),
+    /// Plug-in crates: `plugin new DIR` writes one that builds outside this workspace.
+    #[command(subcommand)]
+    Plugin(plugin_cmd::PluginCommand),
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -115,6 +120,7 @@ pub fn run_with(zoo: &serl_zoo::Zoo, cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => train_cmd::train(&a),
         Command::Eval(a) => train_cmd::eval(&a),
         Command::Plot(a) => plot_cmd::run(a),
+        Command::Plugin(cmd) => plugin_cmd::run(cmd),
         Command::List {
             what: ListWhat::Envs,
         } => env_cmd::run(env_cmd::EnvCommand::List),
