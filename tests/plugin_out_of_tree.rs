@@ -235,6 +235,8 @@ fn a_plugin_crate_outside_the_workspace_builds_and_runs_without_ld_library_path(
         .args([
             "build",
             "--all-targets",
+            // Everything it needs was fetched for the workspace.
+            "--offline",
             "--message-format=json-render-diagnostics",
         ])
         .env("CARGO_TARGET_DIR", &target);
