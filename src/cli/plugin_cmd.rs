@@ -11,7 +11,7 @@
 //! - `build.rs` adds an rpath to `$SERL_MUJOCO_HOME/lib` to the crate's binaries only (a `rustflags`
 //!   entry would differ from the workspace's and rebuild every dependency);
 //! - `Cargo.toml` repeats the workspace's dev/release profiles, so dependencies are optimised alike
-//!   (and, with a shared target directory, reused);
+//!   (and artifacts of a shared target directory can be reused: tests/plugin_out_of_tree.rs);
 //! - `src/main.rs` is examples/plugin_minimal.rs: one trivial agent registered, then `main_with`.
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
