@@ -36,7 +36,9 @@ fn scratch(tag: &str) -> PathBuf {
 }
 
 /// Removes what `cargo test` puts into a test's environment (package variables, the workspace's
-/// `[env]`, the dynamic-library path), so the child sees what a user's shell would.
+/// `[env]`, the dynamic-library path), so the child sees what a user's shell would. Variables of the
+/// user's own (MUJOCO_DYNAMIC_LINK_DIR, SERL_MUJOCO_ASSETS, PKG_CONFIG_PATH) stay: the workspace was
+/// built with them, and mujoco-rs's build script would run again without them.
 fn user_env(cmd: &mut Command) -> &mut Command {
     for (k, _) in std::env::vars_os() {
         let k = k.to_string_lossy().into_owned();
@@ -44,15 +46,14 @@ fn user_env(cmd: &mut Command) -> &mut Command {
             || k.starts_with("CARGO_BIN_")
             || k.starts_with("CARGO_MANIFEST_")
             || k.starts_with("CARGO_TARGET_")
-            || k.starts_with("SERL_")
-            || k.starts_with("MUJOCO_")
-            || k.starts_with("PKG_CONFIG")
             || [
                 "CARGO_CRATE_NAME",
                 "CARGO_PRIMARY_PACKAGE",
                 "CARGO_RUSTC_CURRENT_DIR",
                 "LD_LIBRARY_PATH",
                 "OUT_DIR",
+                "PKG_CONFIG",
+                "SERL_MUJOCO_HOME",
             ]
             .contains(&k.as_str());
         if cargo_set {

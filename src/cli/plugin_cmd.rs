@@ -8,8 +8,9 @@
 //! - `.cargo/config.toml` points `PKG_CONFIG` at this checkout's stand-in and `SERL_MUJOCO_HOME` at
 //!   the MuJoCo folder this checkout provisioned (re-provisioned by the stand-in if it is gone), so
 //!   mujoco-rs links exactly as in the workspace and serl-envs finds the model files there;
-//! - `build.rs` adds an rpath to `$SERL_MUJOCO_HOME/lib` to the crate's binaries only (a `rustflags`
-//!   entry would differ from the workspace's and rebuild every dependency);
+//! - `build.rs` adds an rpath to `$SERL_MUJOCO_HOME/lib` (or `$MUJOCO_DYNAMIC_LINK_DIR`) to the
+//!   crate's binaries only (a `rustflags` entry would differ from the workspace's and rebuild every
+//!   dependency);
 //! - `Cargo.toml` repeats the workspace's dev/release profiles, so dependencies are optimised alike
 //!   (and artifacts of a shared target directory can be reused: tests/plugin_out_of_tree.rs);
 //! - `src/main.rs` is examples/plugin_minimal.rs: one trivial agent registered, then `main_with`.
@@ -41,13 +42,20 @@ const MUJOCO_HOME: Option<&str> = option_env!("SERL_MUJOCO_HOME");
 /// The template's main.rs, compiled in this package as the example `plugin_minimal`.
 const MAIN_RS: &str = include_str!("../../examples/plugin_minimal.rs");
 
-const BUILD_RS: &str = r#"//! Lets the binaries find libmujoco at run time: an rpath to $SERL_MUJOCO_HOME/lib (set in
-//! .cargo/config.toml), for this package's binaries only.
+const BUILD_RS: &str = r#"//! Lets the binaries find libmujoco at run time without LD_LIBRARY_PATH: an rpath, for this
+//! package's binaries only, to $MUJOCO_DYNAMIC_LINK_DIR if set (a MuJoCo of your own), else to
+//! $SERL_MUJOCO_HOME/lib (set in .cargo/config.toml).
+use std::env::var_os;
+use std::path::{Path, PathBuf};
+
 fn main() {
+    println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
     println!("cargo::rerun-if-env-changed=SERL_MUJOCO_HOME");
+    let lib = var_os("MUJOCO_DYNAMIC_LINK_DIR")
+        .map(PathBuf::from)
+        .or_else(|| var_os("SERL_MUJOCO_HOME").map(|home| Path::new(&home).join("lib")));
     let windows = std::env::var("CARGO_CFG_TARGET_OS").is_ok_and(|os| os == "windows");
-    if let (Some(home), false) = (std::env::var_os("SERL_MUJOCO_HOME"), windows) {
-        let lib = std::path::Path::new(&home).join("lib");
+    if let (Some(lib), false) = (lib, windows) {
         println!("cargo::rustc-link-arg-bins=-Wl,-rpath,{}", lib.display());
     }
 }
