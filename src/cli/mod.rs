@@ -3,6 +3,7 @@ mod data_cmd;
 mod describe_cmd;
 mod env_cmd;
 mod plot_cmd;
+mod plugin_cmd;
 pub mod run_cmd;
 mod train_cmd;
 
@@ -27,6 +28,7 @@ use clap::{Arg, ArgAction, ArgMatches, CommandFactory, FromArgMatches, Parser, S
 ///   serl-bench list evolutions
 ///   serl-bench env describe --env hopper --schedule paper --seed 0
 ///   serl-bench data collect --env hopper --schedule paper --stage 1 --out d1.npz
+///   serl-bench plugin new ../my-algo
 #[derive(Parser, Debug)]
 #[command(
     name = "serl-bench",
@@ -69,6 +71,9 @@ pub enum Command {
         /// The method (`serl-bench list algos`).
         algo: String,
     },
+    /// Plug-in crates: `plugin new DIR` writes one that builds outside this workspace.
+    #[command(subcommand)]
+    Plugin(plugin_cmd::PluginCommand),
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -177,6 +182,7 @@ pub fn run_with(zoo: &serl_zoo::Zoo, cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => train_cmd::train(&a),
         Command::Eval(a) => train_cmd::eval(&a),
         Command::Plot(a) => plot_cmd::run(a),
+        Command::Plugin(cmd) => plugin_cmd::run(cmd),
         Command::List {
             what: ListWhat::Envs,
         } => env_cmd::run(env_cmd::EnvCommand::List),

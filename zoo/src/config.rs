@@ -32,9 +32,15 @@ pub fn parse(text: &str, what: &str) -> Result<Table> {
 pub const COMMON: &str = include_str!("../../configs/common.toml");
 
 /// The preset `name` of a method: `configs/common.toml`'s `paper` with the method's `paper` over
-/// it, then (for another preset) both files' preset `name` over that.
-pub fn preset(defaults: &Table, name: &str, algo: &str) -> Result<Table> {
-    let common = parse(COMMON, "configs/common.toml")?;
+/// it, then (for another preset) both files' preset `name` over that. Of the shared sections only
+/// those the method reads (`sections`) are taken.
+pub fn preset(defaults: &Table, name: &str, algo: &str, sections: &[&str]) -> Result<Table> {
+    let mut common = parse(COMMON, "configs/common.toml")?;
+    for (_, p) in common.iter_mut() {
+        if let Value::Table(t) = p {
+            t.retain(|k, _| sections.contains(&k));
+        }
+    }
     let get = |t: &Table, p: &str| t.get(p).and_then(|v| v.as_table()).cloned();
     let mut out = get(&common, "paper").unwrap_or_default();
     merge(&mut out, &get(defaults, "paper").unwrap_or_default());

@@ -28,8 +28,9 @@ impl Zoo {
                 .insert(0, Section::of::<ProtocolConfig>("protocol"));
         }
         let t = config::parse(&m.defaults, &format!("defaults of {}", m.name))?;
+        let names: Vec<&str> = m.sections.iter().map(|s| s.name).collect();
         for p in ["paper".to_string()].into_iter().chain(config::presets(&t)) {
-            let resolved = config::preset(&t, &p, &m.name)?;
+            let resolved = config::preset(&t, &p, &m.name, &names)?;
             config::check(&resolved, &m.sections, &m.name)
                 .map_err(|e| ZooError::Config(format!("preset `{p}` of {}: {e}", m.name)))?;
         }
@@ -73,7 +74,8 @@ impl Zoo {
     ) -> Result<Table> {
         let e = self.get(name)?;
         let defaults = config::parse(&e.defaults, &format!("defaults of {name}"))?;
-        let mut t = config::preset(&defaults, preset, name)?;
+        let names: Vec<&str> = e.sections.iter().map(|s| s.name).collect();
+        let mut t = config::preset(&defaults, preset, name, &names)?;
         if let Some(text) = config_file {
             config::merge(&mut t, &config::parse(text, "--config file")?);
         }
