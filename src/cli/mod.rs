@@ -14,7 +14,8 @@ use clap::{Arg, ArgAction, ArgMatches, CommandFactory, FromArgMatches, Parser, S
 /// The main job (no subcommand): run the SERL protocol for an algorithm on a task —
 ///   serl-bench --algo lapse --env hopper
 ///   serl-bench --algo lapse --env hopper --preset quick --seeds 0,1,2 --out runs/quick
-///   serl-bench --algo lapse --env hopper --no-recon          (ablations: --no-offline, --no-robust, --fixed-kappa 0.5)
+///   serl-bench --algo lapse --env hopper --no-recon          (a method's switches: see "Method switches" below)
+///   serl-bench describe lapse                                (every option of a method, with its default)
 ///   serl-bench report runs/lapse-hopper runs/offline-hopper --plot table.png
 ///
 /// Other examples:
