@@ -116,95 +116,6 @@ fn holdout_rows(data: &Dataset, k: usize) -> usize {
         .sum()
 }
 
-/// The reconstruction model's training of one stage.
-struct ReconJob<'a> {
-    cfg: ReconConfig,
-    new: &'a [f64],
-    old: &'a [f64],
-    dims: (usize, usize),
-}
-
-/// The offline policy's training of one stage.
-struct OfflineJob {
-    cfg: Td3BcConfig,
-    data: td3_bc::Transitions,
-    max_action: f32,
-}
-
-/// Trains g_n on a second thread while π^off trains on this one (they share nothing but D_n,
-/// and each has its own seeded generator, so the results equal a sequential run's bit for bit);
-/// `progress` sees the mean fraction done of both as the part `adapt`.
-fn train_concurrently(
-    recon: Option<ReconJob>,
-    off: Option<OfflineJob>,
-    report: &mut BTreeMap<String, f64>,
-    progress: &mut dyn FnMut(&str, f64),
-) -> Result<(
-    Option<reconstruction::Reconstructor>,
-    Option<td3_bc::Td3BcPolicy>,
-)> {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    let recon_done = AtomicU64::new(if recon.is_some() { 0 } else { 1_000_000 });
-    let mut off_done = if off.is_some() { 0.0 } else { 1.0 };
-    let show = |p: &mut dyn FnMut(&str, f64), r: &AtomicU64, o: f64| {
-        p("adapt", 0.5 * (r.load(Ordering::Relaxed) as f64 / 1e6 + o))
-    };
-    std::thread::scope(|scope| {
-        let handle = recon.map(|job| {
-            let done = &recon_done;
-            scope.spawn(move || {
-                let total = job.cfg.iterations.max(1) as f64;
-                let every = (job.cfg.iterations / 20).max(1);
-                let (nd, od) = job.dims;
-                reconstruction::train(job.new, job.old, nd, od, &job.cfg, every, &mut |r| {
-                    done.store((1e6 * r.iteration as f64 / total) as u64, Ordering::Relaxed)
-                })
-            })
-        });
-        let off = match off {
-            None => None,
-            Some(job) => {
-                let total = job.cfg.iterations.max(1) as f64;
-                let every = (job.cfg.iterations / 20).max(1);
-                let out = td3_bc::train(&job.data, job.max_action, &job.cfg, every, &mut |r| {
-                    off_done = r.iteration as f64 / total;
-                    show(&mut *progress, &recon_done, off_done);
-                });
-                Some(out)
-            }
-        };
-        let recon =
-            match handle {
-                None => None,
-                Some(h) => Some(h.join().map_err(|_| {
-                    AlgoError::Invalid("the reconstruction training panicked".into())
-                })?),
-            };
-        show(&mut *progress, &recon_done, off_done);
-        let recon = match recon.transpose()? {
-            None => None,
-            Some((g, log)) => {
-                if let Some(last) = log.last() {
-                    report.insert("recon/final_loss".into(), last.recon_loss as f64);
-                }
-                Some(g)
-            }
-        };
-        let off = match off.transpose()? {
-            None => None,
-            Some((p, log)) => {
-                if let Some(last) = log.last() {
-                    report.insert("offline/critic_loss".into(), last.critic_loss as f64);
-                    report.insert("offline/bc_loss".into(), last.bc_loss as f64);
-                    report.insert("offline/smoothing_loss".into(), last.smoothing_loss as f64);
-                }
-                Some(p)
-            }
-        };
-        Ok((recon, off))
-    })
-}
-
 /// One stage of Lapse (Alg. 3, lines 4–8) from D_n alone: g_n, π^off_{n+1} with β_{n+1}, κ_{n+1}
 /// (Eq. 9 with `j_ratio` = J_n(π_n)/J_0(π_0)), and the new ensemble member. `n` is the index of
 /// the evolution (0 for the first). `seed` seeds both trainings. Returns the stage's scalars:
@@ -268,32 +179,48 @@ pub fn adapt(
     let eval_from = if fit < rows { fit } else { 0 };
     report.insert("kappa/holdout_rows".into(), (rows - fit) as f64);
     let (old_fit, new_fit) = (&old[..fit * od], &new[..fit * nd]);
-    // g_n (Eq. 1–3) and π^off_{n+1} (Eq. 6–7, 41), trained on two threads: both read D_n only.
-    let beta = offline::beta(n, cfg.beta_max, cfg.tau_adapt);
-    report.insert("beta".into(), beta as f64);
-    let recon_job = (!cfg.no_recon).then(|| ReconJob {
-        cfg: ReconConfig {
-            seed,
-            ..cfg.recon.clone()
-        },
-        new: new_fit,
-        old: old_fit,
-        dims: (nd, od),
-    });
-    let off_job = if cfg.no_offline {
+    // Reconstruction g_n: s_{n+1} → s_n (Eq. 1–3).
+    let recon = if cfg.no_recon {
         None
     } else {
-        Some(OfflineJob {
-            cfg: Td3BcConfig {
-                alpha: beta,
-                seed: seed.wrapping_add(1),
-                ..cfg.offline.clone()
-            },
-            data: offline::transitions(data, true)?.truncate(fit),
-            max_action: policy.max_action(),
-        })
+        let rc = ReconConfig {
+            seed,
+            ..cfg.recon.clone()
+        };
+        let total = rc.iterations.max(1) as f64;
+        let every = (rc.iterations / 20).max(1);
+        let (g, log) = reconstruction::train(new_fit, old_fit, nd, od, &rc, every, &mut |r| {
+            progress("reconstruction", r.iteration as f64 / total)
+        })?;
+        if let Some(last) = log.last() {
+            report.insert("recon/final_loss".into(), last.recon_loss as f64);
+        }
+        Some(g)
     };
-    let (recon, off) = train_concurrently(recon_job, off_job, &mut report, progress)?;
+    // Offline policy π^off_{n+1} (Eq. 6–7, 41).
+    let beta = offline::beta(n, cfg.beta_max, cfg.tau_adapt);
+    report.insert("beta".into(), beta as f64);
+    let off = if cfg.no_offline {
+        None
+    } else {
+        let tc = Td3BcConfig {
+            alpha: beta,
+            seed: seed.wrapping_add(1),
+            ..cfg.offline.clone()
+        };
+        let t = offline::transitions(data, true)?.truncate(fit);
+        let total = tc.iterations.max(1) as f64;
+        let every = (tc.iterations / 20).max(1);
+        let (p, log) = td3_bc::train(&t, policy.max_action(), &tc, every, &mut |r| {
+            progress("offline", r.iteration as f64 / total)
+        })?;
+        if let Some(last) = log.last() {
+            report.insert("offline/critic_loss".into(), last.critic_loss as f64);
+            report.insert("offline/bc_loss".into(), last.bc_loss as f64);
+            report.insert("offline/smoothing_loss".into(), last.smoothing_loss as f64);
+        }
+        Some(p)
+    };
     // κ_{n+1} (Eq. 9): divergences from the behaviour actions of D_n.
     let mut pred_recon = Vec::with_capacity(rows * ad);
     let mut pred_off = Vec::with_capacity(rows * ad);
