@@ -210,10 +210,10 @@ fn ablations(
 ) -> Result<(Vec<String>, String)> {
     let method = zoo.get(algo)?;
     for (flag, _) in given {
-        if method.find_ablation(flag).is_err() {
+        if method.find_ablation(flag).is_none() {
             let owners: Vec<&str> = zoo
                 .entries()
-                .filter(|m| m.find_ablation(flag).is_ok())
+                .filter(|m| m.find_ablation(flag).is_some())
                 .map(|m| m.name.as_str())
                 .collect();
             bail!(

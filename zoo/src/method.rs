@@ -2,7 +2,7 @@
 //! plots obey it without knowing it by name: its config sections (typed, with their schema), its
 //! ablation switches, the per-stage report columns it writes, and the charts drawn from them.
 use crate::agent::Agent;
-use crate::error::{Result, ZooError};
+use crate::error::Result;
 use serl_algos::options::{OptionHelp, Options};
 use toml::{Table, Value};
 
@@ -146,26 +146,8 @@ impl Method {
         self.charts.push(c);
         self
     }
-    /// The ablation behind `--flag`, or an error naming this method's.
-    pub fn find_ablation(&self, flag: &str) -> Result<&Ablation> {
-        self.ablations
-            .iter()
-            .find(|a| a.flag == flag)
-            .ok_or_else(|| {
-                let own: Vec<String> = self
-                    .ablations
-                    .iter()
-                    .map(|a| format!("--{}", a.flag))
-                    .collect();
-                ZooError::Config(format!(
-                    "--{flag} is not an ablation of {} (its ablations: {})",
-                    self.name,
-                    if own.is_empty() {
-                        "none".to_string()
-                    } else {
-                        own.join(", ")
-                    }
-                ))
-            })
+    /// The ablation behind `--flag`, if this method declares it.
+    pub fn find_ablation(&self, flag: &str) -> Option<&Ablation> {
+        self.ablations.iter().find(|a| a.flag == flag)
     }
 }

@@ -26,6 +26,7 @@ pub use run_state::{Pi0Result, SeedState, StageResult};
 
 use crate::config::section;
 use crate::error::{Result, ZooError, io};
+use crate::method::Method;
 use crate::registry::Zoo;
 use run_state::write_atomic;
 use serde::{Deserialize, Serialize};
@@ -138,20 +139,21 @@ pub fn staged(spec: &RunSpec, schedule: &Schedule, stage: usize, seed: u64) -> R
     Ok(StagedEnv::new(env, chain, stage, seed)?)
 }
 
-/// Checks `spec` before any work; returns the protocol section, schedule and stage count.
-fn prepare(zoo: &Zoo, spec: &RunSpec) -> Result<(ProtocolConfig, Schedule, usize)> {
+/// Checks `spec` before any work (the config against the method's schema, `[protocol]`
+/// included); returns the method, the protocol section, schedule and stage count.
+fn prepare<'z>(
+    zoo: &'z Zoo,
+    spec: &RunSpec,
+) -> Result<(&'z Method, ProtocolConfig, Schedule, usize)> {
+    let method = zoo.get(&spec.algo)?;
+    crate::config::check(&spec.config, &method.sections, &spec.algo)?;
     let proto: ProtocolConfig = section(&spec.config, "protocol")?;
-    proto
-        .validate()
-        .map_err(|e| ZooError::Config(format!("[protocol] {e}")))?;
     if spec.seeds.iter().any(|&s| s >= 1_000_000) {
         return Err(ZooError::Config("seeds must be below 1,000,000".into()));
     }
     if spec.seeds.is_empty() {
         return Err(ZooError::Config("no seeds to run".into()));
     }
-    let method = zoo.get(&spec.algo)?;
-    crate::config::check(&spec.config, &method.sections, &spec.algo)?;
     zoo.make(&spec.algo, &spec.config, &spec.env)?;
     let probe = serl_envs::make(&spec.env)?;
     let schedule = Schedule::named(&proto.schedule, probe.as_ref())?;
@@ -163,7 +165,7 @@ fn prepare(zoo: &Zoo, spec: &RunSpec) -> Result<(ProtocolConfig, Schedule, usize
             proto.schedule
         )));
     }
-    Ok((proto, schedule, n_stages))
+    Ok((method, proto, schedule, n_stages))
 }
 
 /// Writes the run folder's config.toml, or checks that an existing one matches.
@@ -191,9 +193,8 @@ fn open_folder(spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<()> {
 
 /// Runs (or resumes) the protocol for every seed of `spec`; `ui` sees progress.
 pub fn run(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<RunResults> {
-    let (proto, schedule, n_stages) = prepare(zoo, spec)?;
+    let (method, proto, schedule, n_stages) = prepare(zoo, spec)?;
     open_folder(spec, ui)?;
-    let method = zoo.get(&spec.algo)?;
     let columns: Vec<&'static str> = method.columns.iter().map(|c| c.key).collect();
     let variants: Vec<&'static str> = method.variants.iter().map(|v| v.name).collect();
     let mut seeds = Vec::new();
