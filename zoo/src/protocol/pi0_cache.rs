@@ -17,7 +17,8 @@ pub fn entry(spec: &RunSpec, agent: &dyn Agent, seed: u64) -> (String, PathBuf) 
 }
 
 /// Loads π_0 into `agent` from the cache, or pretrains it (resuming a pretraining cut short in
-/// `seed_dir/pi0-train`) and fills the cache. Returns the pretraining's report (empty from the
+/// `seed_dir/pi0-train`) and fills the cache; π_0's training curve is copied into `seed_dir`
+/// either way. Returns the pretraining's report (empty from the
 /// cache) and whether it came from the cache.
 pub fn obtain(
     spec: &RunSpec,
@@ -36,6 +37,7 @@ pub fn obtain(
             "seed {seed}: π_0 from the cache {}",
             cache_dir.display()
         )));
+        copy_curve(&cache_dir, seed_dir);
         return Ok((Report::new(), true));
     }
     // Trained in the run folder (an interrupted pretraining resumes from its checkpoint there),
@@ -61,12 +63,12 @@ pub fn obtain(
         std::fs::rename(&tmp, &cache_dir).map_err(io("filling the π_0 cache"))?;
     }
     let _ = std::fs::remove_dir_all(&train_dir);
+    copy_curve(&cache_dir, seed_dir);
     Ok((rep, false))
 }
 
 /// Copies π_0's training curve from its cache entry into the seed folder (`pi0-metrics.csv`).
-pub fn copy_curve(spec: &RunSpec, agent: &dyn Agent, seed: u64, seed_dir: &Path) {
-    let (_, cache_dir) = entry(spec, agent, seed);
+fn copy_curve(cache_dir: &Path, seed_dir: &Path) {
     if cache_dir.join("metrics.csv").is_file() {
         let _ = std::fs::copy(
             cache_dir.join("metrics.csv"),

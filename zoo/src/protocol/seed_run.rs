@@ -112,7 +112,6 @@ impl<'a> SeedRun<'a> {
         let (report, from_cache) =
             pi0_cache::obtain(self.spec, self.agent.as_mut(), seed, &self.dir, ui)?;
         self.agent.save_pretrained(&pi0_dir)?;
-        pi0_cache::copy_curve(self.spec, self.agent.as_ref(), seed, &self.dir);
         let mut env = staged(self.spec, self.schedule, 0, seed)?;
         let agent = &self.agent;
         let r = returns(
