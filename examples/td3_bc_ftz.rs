@@ -1,0 +1,62 @@
+//! TD3+BC's time per 1,000 iterations over a stage on a saved D_n, as is or with the x86 FTZ/DAZ
+//! bits set (subnormal floats flushed to zero) — the measurement behind docs/performance.md's
+//! "denormal floats" lead for the speed issue. It prints one line per 1,000 iterations.
+//!
+//! ```text
+//! cargo run --release --example td3_bc_ftz -- RUN/seed-1/data-0.npz [--ftz] [--iterations 10000]
+//! ```
+use serl_bench::algos::backbones::td3_bc::{self, Td3BcConfig};
+use serl_bench::algos::lapse::offline::transitions;
+use serl_bench::evolutions::Dataset;
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(path) = args
+        .iter()
+        .find(|a| !a.starts_with("--") && a.ends_with(".npz"))
+    else {
+        anyhow::bail!("usage: td3_bc_ftz DATA.npz [--ftz] [--iterations N]");
+    };
+    let iterations = match args.iter().position(|a| a == "--iterations") {
+        Some(i) => args
+            .get(i + 1)
+            .ok_or_else(|| anyhow::anyhow!("--iterations N"))?
+            .parse()?,
+        None => 10_000,
+    };
+    if args.iter().any(|a| a == "--ftz") {
+        flush_subnormals()?;
+    }
+    let data = transitions(&Dataset::load(std::path::Path::new(path))?, true)?;
+    let cfg = Td3BcConfig {
+        iterations,
+        ..Td3BcConfig::default()
+    };
+    let mut last = std::time::Instant::now();
+    td3_bc::train(&data, 1.0, &cfg, 1000, &mut |r| {
+        let ms = last.elapsed().as_secs_f64() * 1000.0 / 1000.0_f64.min(r.iteration as f64);
+        println!(
+            "{} {ms:.2} ms/it critic_loss {:.4}",
+            r.iteration, r.critic_loss
+        );
+        last = std::time::Instant::now();
+    })?;
+    Ok(())
+}
+
+/// Sets MXCSR's flush-to-zero and denormals-are-zero bits for this thread.
+#[cfg(target_arch = "x86_64")]
+fn flush_subnormals() -> anyhow::Result<()> {
+    #[allow(deprecated)]
+    // SAFETY: only changes how this thread's SSE unit rounds subnormal results.
+    unsafe {
+        use std::arch::x86_64::{_mm_getcsr, _mm_setcsr};
+        _mm_setcsr(_mm_getcsr() | 0x8040);
+    }
+    Ok(())
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn flush_subnormals() -> anyhow::Result<()> {
+    anyhow::bail!("--ftz is implemented for x86_64 only")
+}
