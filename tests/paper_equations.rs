@@ -15,7 +15,6 @@
 //!   actor loss — `serl_algos::backbones::td3_bc::smoothing_term`.
 //!
 //! The paper is "Learning to Reuse Policies in State Evolvable Environments" (Lapse).
-use burn::tensor::{Tensor, TensorData};
 use serl_algos::backbones::td3_bc::smoothing_term;
 use serl_algos::lapse::Divergence;
 use serl_algos::lapse::ensemble::{live_weights, normalised, occupancy_weights, surviving};
@@ -177,15 +176,22 @@ fn smoothing_term_is_the_mean_over_states_of_the_worst_perturbation() {
     //   π(s_2) = (1, 1):  π(s_2 + δ_1) = (1.0, 1.0) → 0
     //                     π(s_2 + δ_2) = (0.5, 1.5) → 0.25 + 0.25 = 0.5    max 0.5
     //   mean (0.09 + 0.5)/2 = 0.295
-    let dev = serl_algos::nn::device();
-    let clean = Tensor::<2>::from_data(TensorData::new(vec![0.0f32, 0.0, 1.0, 1.0], [2, 2]), &dev);
-    let perturbed = Tensor::<3>::from_data(
-        TensorData::new(vec![0.1f32, 0.2, 0.3, 0.0, 1.0, 1.0, 0.5, 1.5], [2, 2, 2]),
-        &dev,
-    );
-    let t = smoothing_term(clean.clone(), perturbed).into_scalar::<f32>();
+    //   ∂/∂π(s_i + δ_k*) = 2(π(s_i + δ_k*) − π(s_i)) / 2 on each state's worst perturbation only:
+    //   state 1: k* = 2, (0.3, 0.0); state 2: k* = 2, (−0.5, 0.5); ∂/∂π(s_i) is minus that.
+    let clean = [0.0f32, 0.0, 1.0, 1.0];
+    let perturbed = [0.1f32, 0.2, 0.3, 0.0, 1.0, 1.0, 0.5, 1.5];
+    let (t, d_clean, d_pert) = smoothing_term(&clean, &perturbed, 2, 2);
     assert!((t - 0.295).abs() < 1e-6, "{t}");
+    let want_pert = [0.0, 0.0, 0.3, 0.0, 0.0, 0.0, -0.5, 0.5];
+    let want_clean = [-0.3, 0.0, 0.5, -0.5];
+    for (g, w) in d_pert
+        .iter()
+        .chain(&d_clean)
+        .zip(want_pert.iter().chain(&want_clean))
+    {
+        assert!((g - w).abs() < 1e-6, "{d_pert:?} {d_clean:?}");
+    }
     // No perturbation moves the policy: 0.
-    let same = clean.clone().unsqueeze_dim::<3>(1).repeat_dim(1, 3);
-    assert_eq!(smoothing_term(clean, same).into_scalar::<f32>(), 0.0);
+    let same: Vec<f32> = clean.chunks(2).flat_map(|c| c.repeat(3)).collect();
+    assert_eq!(smoothing_term(&clean, &same, 3, 2).0, 0.0);
 }

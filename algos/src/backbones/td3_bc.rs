@@ -16,10 +16,8 @@
 //! 256 — here by default 10 samples on the first 64 states of each batch, a quarter of the cost of
 //! one actor step; both are settings).
 use crate::error::{AlgoError, Result};
+use crate::nn::dense::{self, Adam, Dense, Tape};
 use crate::nn::{Activation, Mlp, MlpConfig, device, load_policy_dir, save_policy_dir};
-use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Device, Tensor, TensorData};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -119,10 +117,27 @@ pub struct Td3BcPolicy {
     pub mean: Vec<f32>,
     pub std: Vec<f32>,
     pub max_action: f32,
-    device: Device,
+    /// The actor on plain buffers, for acting.
+    fast: Dense,
 }
 
 impl Td3BcPolicy {
+    fn new(
+        actor: Dense,
+        actor_config: MlpConfig,
+        mean: Vec<f32>,
+        std: Vec<f32>,
+        max_action: f32,
+    ) -> Self {
+        Td3BcPolicy {
+            actor: actor.to_mlp(&device()),
+            actor_config,
+            mean,
+            std,
+            max_action,
+            fast: actor,
+        }
+    }
     pub fn obs_dim(&self) -> usize {
         self.mean.len()
     }
@@ -168,14 +183,13 @@ impl Td3BcPolicy {
         if std.iter().any(|s| !(s.is_finite() && *s > 0.0)) || mean.iter().any(|m| !m.is_finite()) {
             return Err(p.error("non-finite or non-positive state statistics".into()));
         }
-        Ok(Td3BcPolicy {
-            actor: p.actor,
-            actor_config: p.config,
+        Ok(Td3BcPolicy::new(
+            Dense::from_mlp(&p.actor),
+            p.config,
             mean,
             std,
             max_action,
-            device,
-        })
+        ))
     }
     pub fn act(&self, obs: &[f64]) -> Vec<f32> {
         let x: Vec<f32> = obs
@@ -183,8 +197,8 @@ impl Td3BcPolicy {
             .zip(self.mean.iter().zip(&self.std))
             .map(|(v, (m, s))| (*v as f32 - m) / s)
             .collect();
-        self.actor
-            .forward_one(&x, &self.device)
+        self.fast
+            .forward_one(&x)
             .into_iter()
             .map(|v| self.max_action * v.tanh())
             .collect()
@@ -203,16 +217,6 @@ pub struct Td3BcLogRow {
     pub bc_loss: f32,
     #[serde(rename = "losses/smoothing_loss")]
     pub smoothing_loss: f32,
-}
-
-#[derive(Module, Debug)]
-struct Critics {
-    q1: Mlp,
-    q2: Mlp,
-}
-
-fn t2(v: Vec<f32>, r: usize, c: usize, d: &Device) -> Tensor<2> {
-    Tensor::from_data(TensorData::new(v, [r, c]), d)
 }
 
 /// Refuses inconsistent or non-finite data and settings that cannot train.
@@ -275,48 +279,6 @@ fn state_statistics(data: &Transitions) -> (Vec<f32>, Vec<f32>) {
     (mean, std)
 }
 
-/// The smoothing term (Lapse Eq. 41): mean over the states `sub` of the largest
-/// ‖π(s + δ_k) − π(s)‖² over `k` perturbations δ_k drawn uniformly in the box ±`radius`
-/// (normalised units).
-fn smoothing_loss(
-    actor: &Mlp,
-    sub: Tensor<2>,
-    radius: &[f32],
-    k: usize,
-    max_action: f32,
-    rng: &mut StdRng,
-) -> Tensor<1> {
-    let [bs, od] = sub.dims();
-    let dev = sub.device();
-    let squash = |x: Tensor<2>| x.tanh() * max_action;
-    let delta: Vec<f32> = (0..k)
-        .flat_map(|_| {
-            radius
-                .iter()
-                .map(|r| rng.random_range(-1.0f32..=1.0) * r)
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    // Rows (i, k): state i perturbed by δ_k.
-    let tiled = sub.clone().unsqueeze_dim::<3>(1).repeat_dim(1, k);
-    let pert = tiled + t2(delta, k, od, &dev).unsqueeze_dim::<3>(0);
-    let pi_s = squash(actor.forward(sub));
-    let ad = pi_s.dims()[1];
-    let pi_p = squash(actor.forward(pert.reshape([bs * k, od]))).reshape([bs, k, ad]);
-    smoothing_term(pi_s, pi_p)
-}
-
-/// The policy-smoothing term of Eq. 41, E_s max_k ‖π(s) − π(s + δ_k)‖², from the actions:
-/// `clean` [batch, act_dim] holds π(s) for each state, `perturbed` [batch, K, act_dim] holds
-/// π(s + δ_k) for its K perturbations; the result is a one-element tensor (differentiable).
-pub fn smoothing_term(clean: Tensor<2>, perturbed: Tensor<3>) -> Tensor<1> {
-    (perturbed - clean.unsqueeze_dim::<3>(1))
-        .powi_scalar(2)
-        .sum_dim(2)
-        .max_dim(1)
-        .mean()
-}
-
 /// The data as the networks see it: states normalised with the dataset's `mean`/`std`, the
 /// actions (clipped to ±`max_action` with `clip_actions`), and the smoothing radius per
 /// normalised dimension (ε in raw units over std_j).
@@ -354,61 +316,235 @@ fn normalised_data<'d>(
     (obs, next_obs, actions, smooth_radius)
 }
 
-/// The actor and the twin critics, initialised from `rng` in that order (ReLU MLPs of `hidden`).
-fn init_nets(
-    cfg: &Td3BcConfig,
-    od: usize,
-    ad: usize,
-    dev: &Device,
-    rng: &mut StdRng,
-) -> (MlpConfig, Mlp, Critics) {
+/// The policy-smoothing term of Eq. 41, E_s max_k ‖π(s) − π(s + δ_k)‖², and its gradients: `clean`
+/// `[batch, act_dim]` holds π(s) for each state, `perturbed` `[batch, K, act_dim]` holds π(s + δ_k)
+/// for its K perturbations. Returns (term, ∂term/∂clean, ∂term/∂perturbed); the gradient flows
+/// through the worst perturbation of each state only (the max's subgradient, the first on ties).
+pub fn smoothing_term(
+    clean: &[f32],
+    perturbed: &[f32],
+    k: usize,
+    act_dim: usize,
+) -> (f32, Vec<f32>, Vec<f32>) {
+    let bs = clean.len() / act_dim;
+    assert_eq!(perturbed.len(), bs * k * act_dim, "smoothing_term: shapes");
+    let (mut d_clean, mut d_pert) = (vec![0f32; clean.len()], vec![0f32; perturbed.len()]);
+    let mut total = 0f32;
+    for (i, c) in clean.chunks_exact(act_dim).enumerate() {
+        let dist = |j: usize| -> f32 {
+            let p = &perturbed[(i * k + j) * act_dim..(i * k + j + 1) * act_dim];
+            p.iter().zip(c).map(|(p, c)| (p - c).powi(2)).sum()
+        };
+        let worst = (0..k).fold(0, |w, j| if dist(j) > dist(w) { j } else { w });
+        total += dist(worst);
+        let at = (i * k + worst) * act_dim;
+        for d in 0..act_dim {
+            let g = 2.0 * (perturbed[at + d] - c[d]) / bs as f32;
+            d_pert[at + d] = g;
+            d_clean[i * act_dim + d] = -g;
+        }
+    }
+    (total / bs as f32, d_clean, d_pert)
+}
+
+/// The actor and the twin critics, initialised from `rng` in that order (ReLU MLPs of `hidden`,
+/// PyTorch's default init as burn's `Linear`).
+fn init_nets(cfg: &Td3BcConfig, od: usize, ad: usize, rng: &mut StdRng) -> (MlpConfig, [Dense; 3]) {
     let sizes = |i: usize, o: usize| {
         std::iter::once(i)
             .chain(cfg.hidden.iter().copied())
             .chain(std::iter::once(o))
             .collect::<Vec<_>>()
     };
+    let dev = device();
     let actor_cfg = MlpConfig::new(sizes(od, ad), Activation::Relu);
     let critic_cfg = MlpConfig::new(sizes(od + ad, 1), Activation::Relu);
-    let actor = actor_cfg.init(dev, rng);
-    let critics = Critics {
-        q1: critic_cfg.init(dev, rng),
-        q2: critic_cfg.init(dev, rng),
-    };
-    (actor_cfg, actor, critics)
+    let actor = Dense::from_mlp(&actor_cfg.init(&dev, rng));
+    let q1 = Dense::from_mlp(&critic_cfg.init(&dev, rng));
+    let q2 = Dense::from_mlp(&critic_cfg.init(&dev, rng));
+    (actor_cfg, [actor, q1, q2])
 }
 
-/// The target networks, Polyak-averaged after every delayed actor step.
-struct Targets {
-    actor: Mlp,
-    q1: Mlp,
-    q2: Mlp,
+/// A network with its Adam state, its gradient buffer and its Polyak-averaged target.
+struct Learner {
+    net: Dense,
+    target: Dense,
+    grads: Dense,
+    adam: Adam,
+    tape: Tape,
 }
 
-/// TD3's critic target (Fujimoto et al. 2018): y = r + γ (1 − d) min_i Q_i′(s′, ã′), ã′ the
-/// target actor's action plus clipped Gaussian noise (target-policy smoothing), detached.
+impl Learner {
+    fn new(net: Dense) -> Learner {
+        Learner {
+            target: net.clone(),
+            grads: net.zeros_like(),
+            adam: Adam::new(&net),
+            tape: Tape::default(),
+            net,
+        }
+    }
+    /// One Adam step along the accumulated gradient, which is then cleared.
+    fn step(&mut self, lr: f64) {
+        self.adam.step(lr, &mut self.net, &self.grads);
+        dense::zero(&mut self.grads);
+    }
+}
+
+/// One minibatch: normalised states, actions, rewards, next states, 1 − terminal.
+struct Batch {
+    rows: usize,
+    s: Vec<f32>,
+    a: Vec<f32>,
+    r: Vec<f32>,
+    s2: Vec<f32>,
+    not_done: Vec<f32>,
+}
+
+/// Rows `[s | a]`: states of width `od` beside actions of width `ad`.
+fn concat_rows(s: &[f32], a: &[f32], od: usize, ad: usize) -> Vec<f32> {
+    s.chunks_exact(od)
+        .zip(a.chunks_exact(ad))
+        .flat_map(|(s, a)| s.iter().chain(a).copied())
+        .collect()
+}
+
+/// TD3's critic target (Fujimoto et al. 2018): y = r + γ (1 − d) min_i Q_i′(s′, ã′), ã′ the target
+/// actor's action plus clipped Gaussian noise N(0, σ²) (target-policy smoothing), no gradient.
 fn td_target(
-    t: &Targets,
-    s2: Tensor<2>,
-    r: Tensor<2>,
-    not_done: Tensor<2>,
+    nets: &[Learner; 3],
+    b: &Batch,
     cfg: &Td3BcConfig,
-    max_action: f32,
+    ma: f32,
     rng: &mut StdRng,
-) -> Tensor<2> {
-    let pi2 = t.actor.forward(s2.clone()).tanh() * max_action;
-    let [b, ad] = pi2.dims();
-    let noise: Vec<f32> = (0..b * ad)
-        .map(|_| {
+) -> Vec<f32> {
+    let (od, ad) = (nets[0].net.input_size(), nets[0].net.output_size());
+    let pi2 = nets[0].target.forward(&b.s2, b.rows);
+    let clip = cfg.noise_clip * ma;
+    let a2: Vec<f32> = pi2
+        .iter()
+        .map(|p| {
             let z: f32 = StandardNormal.sample(rng);
-            (z * cfg.policy_noise * max_action)
-                .clamp(-cfg.noise_clip * max_action, cfg.noise_clip * max_action)
+            let noise = (z * cfg.policy_noise * ma).clamp(-clip, clip);
+            (p.tanh() * ma + noise).clamp(-ma, ma)
         })
         .collect();
-    let a2 = (pi2 + t2(noise, b, ad, &s2.device())).clamp(-max_action, max_action);
-    let sa2 = Tensor::cat(vec![s2, a2], 1);
-    let target_q = t.q1.forward(sa2.clone()).min_pair(t.q2.forward(sa2));
-    (r + not_done * target_q * cfg.gamma).detach()
+    let sa2 = concat_rows(&b.s2, &a2, od, ad);
+    let (t1, t2) = (
+        nets[1].target.forward(&sa2, b.rows),
+        nets[2].target.forward(&sa2, b.rows),
+    );
+    (0..b.rows)
+        .map(|i| b.r[i] + b.not_done[i] * t1[i].min(t2[i]) * cfg.gamma)
+        .collect()
+}
+
+/// The critic step: Σ_i MSE(Q_i(s, a), y) and one Adam step of both critics; returns the loss.
+fn critic_step(nets: &mut [Learner; 3], b: &Batch, y: &[f32], lr: f64) -> f32 {
+    let (od, ad) = (nets[0].net.input_size(), nets[0].net.output_size());
+    let sa = concat_rows(&b.s, &b.a, od, ad);
+    let mut loss = 0f32;
+    for q in &mut nets[1..] {
+        q.net.forward_tape(&sa, b.rows, &mut q.tape);
+        let err: Vec<f32> = q.tape.output().iter().zip(y).map(|(c, y)| c - y).collect();
+        loss += err.iter().map(|e| e * e).sum::<f32>() / b.rows as f32;
+        let dq: Vec<f32> = err.iter().map(|e| 2.0 * e / b.rows as f32).collect();
+        q.net.backward(&q.tape, &dq, Some(&mut q.grads), false);
+        q.step(lr);
+    }
+    loss
+}
+
+/// The delayed actor step: −λ · mean Q_1(s, π(s)) + MSE(π(s), a) [+ w · Eq. 41's smoothing term on
+/// the first `smoothing_batch` states], λ = α / mean|Q_1| (no gradient). The actor runs once on
+/// the rows [s; s_i + δ_k], so the smoothing term's clean actions are π(s)'s own first rows.
+fn actor_step(
+    nets: &mut [Learner; 3],
+    b: &Batch,
+    cfg: &Td3BcConfig,
+    ctx: &ActorCtx,
+    rng: &mut StdRng,
+) -> Td3BcLogRow {
+    let (od, ad, ma) = (ctx.od, ctx.ad, ctx.max_action);
+    let smooth = cfg.smoothing_weight > 0.0 && cfg.smoothing_samples > 0;
+    let (bs, k) = (cfg.smoothing_batch.clamp(1, b.rows), cfg.smoothing_samples);
+    let mut x = b.s.clone();
+    if smooth {
+        let delta: Vec<f32> = (0..k * od)
+            .map(|j| rng.random_range(-1.0f32..=1.0) * ctx.radius[j % od])
+            .collect();
+        for s in b.s.chunks_exact(od).take(bs) {
+            for d in delta.chunks_exact(od) {
+                x.extend(s.iter().zip(d).map(|(s, d)| s + d));
+            }
+        }
+    }
+    let [actor, q1, _] = nets;
+    let rows = x.len() / od;
+    actor.net.forward_tape(&x, rows, &mut actor.tape);
+    let pi: Vec<f32> = actor.tape.output().iter().map(|p| p.tanh() * ma).collect();
+    let sa = concat_rows(&b.s, &pi[..b.rows * ad], od, ad);
+    q1.net.forward_tape(&sa, b.rows, &mut q1.tape);
+    let q = q1.tape.output();
+    let lambda = cfg.alpha / (q.iter().map(|v| v.abs()).sum::<f32>() / b.rows as f32).max(1e-6);
+    let q_mean = q.iter().sum::<f32>() / b.rows as f32;
+    let n_act = (b.rows * ad) as f32;
+    let bc = pi[..b.rows * ad]
+        .iter()
+        .zip(&b.a)
+        .map(|(p, a)| (p - a).powi(2))
+        .sum::<f32>()
+        / n_act;
+    // ∂L/∂π: through Q_1 (−λ/B per row) and the BC term.
+    let dq = vec![-lambda / b.rows as f32; b.rows];
+    let d_sa = q1
+        .net
+        .backward(&q1.tape, &dq, None, true)
+        .expect("input gradient");
+    let mut d_pi = vec![0f32; rows * ad];
+    for i in 0..b.rows {
+        for d in 0..ad {
+            let j = i * ad + d;
+            d_pi[j] = d_sa[i * (od + ad) + od + d] + 2.0 * (pi[j] - b.a[j]) / n_act;
+        }
+    }
+    let mut row = Td3BcLogRow {
+        actor_loss: -lambda * q_mean + bc,
+        bc_loss: bc,
+        ..Default::default()
+    };
+    if smooth {
+        let w = cfg.smoothing_weight;
+        let (term, d_clean, d_pert) = smoothing_term(&pi[..bs * ad], &pi[b.rows * ad..], k, ad);
+        d_pi[..bs * ad]
+            .iter_mut()
+            .zip(&d_clean)
+            .for_each(|(g, d)| *g += w * d);
+        d_pi[b.rows * ad..]
+            .iter_mut()
+            .zip(&d_pert)
+            .for_each(|(g, d)| *g += w * d);
+        row.smoothing_loss = term;
+        row.actor_loss += w * term;
+    }
+    // Through a_max · tanh: ∂π/∂u = a_max (1 − tanh²(u)) = a_max − π²/a_max.
+    d_pi.iter_mut()
+        .zip(&pi)
+        .for_each(|(g, p)| *g *= ma - p * p / ma);
+    actor
+        .net
+        .backward(&actor.tape, &d_pi, Some(&mut actor.grads), false);
+    actor.step(cfg.learning_rate);
+    row
+}
+
+/// What the actor step needs besides the batch.
+struct ActorCtx {
+    od: usize,
+    ad: usize,
+    max_action: f32,
+    /// The smoothing radius per normalised dimension.
+    radius: Vec<f32>,
 }
 
 /// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
@@ -420,73 +556,48 @@ pub fn train(
     on_log: &mut dyn FnMut(&Td3BcLogRow),
 ) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
     check_inputs(data, cfg)?;
+    let _ftz = dense::FlushSubnormals::new();
     let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
     let (mean, std) = state_statistics(data);
-    let (obs, next_obs, actions, smooth_radius) =
-        normalised_data(data, cfg, max_action, &mean, &std);
-    let dev = device().autodiff();
+    let (obs, next_obs, actions, radius) = normalised_data(data, cfg, max_action, &mean, &std);
     let mut rng = StdRng::seed_from_u64(cfg.seed);
-    let (actor_cfg, mut actor, mut critics) = init_nets(cfg, od, ad, &dev, &mut rng);
-    let mut targets = Targets {
-        actor: actor.clone(),
-        q1: critics.q1.clone(),
-        q2: critics.q2.clone(),
+    let (actor_cfg, nets) = init_nets(cfg, od, ad, &mut rng);
+    let mut nets = nets.map(Learner::new);
+    let ctx = ActorCtx {
+        od,
+        ad,
+        max_action,
+        radius,
     };
-    let mut actor_opt = AdamConfig::new().init();
-    let mut critic_opt = AdamConfig::new().init();
-    let squash = |x: Tensor<2>| x.tanh() * max_action;
-    let b = cfg.batch_size.min(n);
-    let mut log = Vec::new();
-    let mut last = Td3BcLogRow::default();
+    let rows = cfg.batch_size.min(n);
+    let (mut log, mut last) = (Vec::new(), Td3BcLogRow::default());
     for it in 1..=cfg.iterations {
-        let idx: Vec<usize> = (0..b).map(|_| rng.random_range(0..n)).collect();
+        let idx: Vec<usize> = (0..rows).map(|_| rng.random_range(0..n)).collect();
         let gather = |src: &[f32], w: usize| -> Vec<f32> {
             idx.iter()
                 .flat_map(|&i| src[i * w..(i + 1) * w].iter().copied())
                 .collect()
         };
-        let s = t2(gather(&obs, od), b, od, &dev);
-        let a = t2(gather(&actions, ad), b, ad, &dev);
-        let r = t2(gather(&data.rewards, 1), b, 1, &dev);
-        let s2 = t2(gather(&next_obs, od), b, od, &dev);
-        let not_done = t2(
-            gather(&data.terminals, 1)
+        let b = Batch {
+            rows,
+            s: gather(&obs, od),
+            a: gather(&actions, ad),
+            r: gather(&data.rewards, 1),
+            s2: gather(&next_obs, od),
+            not_done: gather(&data.terminals, 1)
                 .into_iter()
                 .map(|d| 1.0 - d)
                 .collect(),
-            b,
-            1,
-            &dev,
-        );
-        // Critic step.
-        let y = td_target(&targets, s2, r, not_done, cfg, max_action, &mut rng);
-        let sa = Tensor::cat(vec![s.clone(), a.clone()], 1);
-        let (c1, c2) = (critics.q1.forward(sa.clone()), critics.q2.forward(sa));
-        let critic_loss = (c1 - y.clone()).powi_scalar(2).mean() + (c2 - y).powi_scalar(2).mean();
-        last.critic_loss = critic_loss.clone().into_scalar::<f32>();
-        let grads = GradientsParams::from_grads(critic_loss.backward(), &critics);
-        critics = critic_opt.step(cfg.learning_rate, critics, grads);
-        // Delayed actor step and target updates.
+        };
+        let y = td_target(&nets, &b, cfg, max_action, &mut rng);
+        last.critic_loss = critic_step(&mut nets, &b, &y, cfg.learning_rate);
         if it % cfg.policy_freq == 0 {
-            let pi = squash(actor.forward(s.clone()));
-            let q = critics.q1.forward(Tensor::cat(vec![s, pi.clone()], 1));
-            let lambda = cfg.alpha / q.clone().abs().mean().into_scalar::<f32>().max(1e-6);
-            let bc = (pi - a).powi_scalar(2).mean();
-            let mut actor_loss = q.mean() * (-lambda) + bc.clone();
-            if cfg.smoothing_weight > 0.0 && cfg.smoothing_samples > 0 {
-                let (bs, k) = (cfg.smoothing_batch.clamp(1, b), cfg.smoothing_samples);
-                let sub = t2(gather(&obs, od)[..bs * od].to_vec(), bs, od, &dev);
-                let smooth = smoothing_loss(&actor, sub, &smooth_radius, k, max_action, &mut rng);
-                last.smoothing_loss = smooth.clone().into_scalar::<f32>();
-                actor_loss = actor_loss + smooth * cfg.smoothing_weight;
+            let row = actor_step(&mut nets, &b, cfg, &ctx, &mut rng);
+            (last.actor_loss, last.bc_loss, last.smoothing_loss) =
+                (row.actor_loss, row.bc_loss, row.smoothing_loss);
+            for l in &mut nets {
+                l.target.polyak_from(&l.net, cfg.tau);
             }
-            last.actor_loss = actor_loss.clone().into_scalar::<f32>();
-            last.bc_loss = bc.into_scalar::<f32>();
-            let grads = GradientsParams::from_grads(actor_loss.backward(), &actor);
-            actor = actor_opt.step(cfg.learning_rate, actor, grads);
-            targets.actor.polyak_from(&actor, cfg.tau);
-            targets.q1.polyak_from(&critics.q1, cfg.tau);
-            targets.q2.polyak_from(&critics.q2, cfg.tau);
         }
         if log_every > 0 && it % log_every == 0 {
             last.iteration = it;
@@ -494,15 +605,9 @@ pub fn train(
             log.push(last.clone());
         }
     }
+    let [actor, _, _] = nets;
     Ok((
-        Td3BcPolicy {
-            actor: actor.valid(),
-            actor_config: actor_cfg,
-            mean,
-            std,
-            max_action,
-            device: device(),
-        },
+        Td3BcPolicy::new(actor.net, actor_cfg, mean, std, max_action),
         log,
     ))
 }

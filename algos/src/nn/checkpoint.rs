@@ -5,8 +5,7 @@
 //! into the wrong slots.
 use super::mlp::{Mlp, MlpConfig};
 use crate::error::{AlgoError, Result};
-use burn::module::Param;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
@@ -140,23 +139,17 @@ pub fn load_mlp(path: &Path, kind: &str, expected: &MlpConfig, device: &Device) 
     if floats.iter().any(|v| !v.is_finite()) {
         return Err(bad("holds non-finite weights".into()));
     }
-    let mut mlp = expected.init(
-        device,
-        &mut <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0),
-    );
     let mut at = 0;
-    for (layer, [i, o]) in mlp.layers.iter_mut().zip(want) {
-        let w = floats[at..at + i * o].to_vec();
-        at += i * o;
-        let b = floats[at..at + o].to_vec();
-        at += o;
-        layer.weight =
-            Param::from_tensor(Tensor::<2>::from_data(TensorData::new(w, [i, o]), device));
-        layer.bias = Some(Param::from_tensor(Tensor::<1>::from_data(
-            TensorData::new(b, [o]),
-            device,
-        )));
-    }
+    let layers: Vec<(Vec<f32>, Vec<f32>)> = want
+        .iter()
+        .map(|[i, o]| {
+            let w = floats[at..at + i * o].to_vec();
+            let b = floats[at + i * o..at + i * o + o].to_vec();
+            at += i * o + o;
+            (w, b)
+        })
+        .collect();
+    let mlp = Mlp::from_weights(&expected.sizes, expected.activation, &layers, device);
     Ok(mlp)
 }
 

@@ -69,7 +69,7 @@ impl MlpConfig {
         let layers = (0..n)
             .map(|k| {
                 let (i, o) = (self.sizes[k], self.sizes[k + 1]);
-                let (w, b) = match self.init {
+                let (w, b): (Vec<f32>, Vec<f32>) = match self.init {
                     Init::Orthogonal => {
                         let gain = if k + 1 == n {
                             self.output_gain
@@ -87,20 +87,10 @@ impl MlpConfig {
                         )
                     }
                 };
-                let mut layer = LinearConfig::new(i, o).init(device);
-                layer.weight =
-                    Param::from_tensor(Tensor::<2>::from_data(TensorData::new(w, [i, o]), device));
-                layer.bias = Some(Param::from_tensor(Tensor::<1>::from_data(
-                    TensorData::new(b, [o]),
-                    device,
-                )));
-                layer
+                (w, b)
             })
-            .collect();
-        Mlp {
-            layers,
-            activation: self.activation,
-        }
+            .collect::<Vec<_>>();
+        Mlp::from_weights(&self.sizes, self.activation, &layers, device)
     }
 }
 
@@ -159,6 +149,38 @@ impl Mlp {
             }
         }
         h
+    }
+    /// The network of layer widths `sizes` with the given per-layer weights (`W` row-major
+    /// `[in, out]`, `b`), as [`weights`](Self::weights) returns them.
+    pub fn from_weights(
+        sizes: &[usize],
+        activation: Activation,
+        layers: &[(Vec<f32>, Vec<f32>)],
+        device: &Device,
+    ) -> Mlp {
+        assert_eq!(layers.len() + 1, sizes.len(), "one (W, b) per layer");
+        let layers = layers
+            .iter()
+            .zip(sizes.windows(2))
+            .map(|((w, b), io)| {
+                let (i, o) = (io[0], io[1]);
+                assert!(
+                    w.len() == i * o && b.len() == o,
+                    "weights of an {i}→{o} layer"
+                );
+                let mut layer = LinearConfig::new(i, o).init(device);
+                layer.weight = Param::from_tensor(Tensor::<2>::from_data(
+                    TensorData::new(w.clone(), [i, o]),
+                    device,
+                ));
+                layer.bias = Some(Param::from_tensor(Tensor::<1>::from_data(
+                    TensorData::new(b.clone(), [o]),
+                    device,
+                )));
+                layer
+            })
+            .collect();
+        Mlp { layers, activation }
     }
     /// Layer widths, input first.
     pub fn sizes(&self) -> Vec<usize> {

@@ -2,16 +2,19 @@
 //! state evolution, so every size is a value, never a type.
 //!
 //! - [`mlp`]: the MLP builder (sizes, activation, orthogonal or default init, output gain);
+//! - [`dense`]: the same networks on plain buffers with hand-written backpropagation (hot loops);
 //! - [`ibp`]: interval bound propagation through Linear/ReLU/Tanh layers (Gowal et al. 2018), used
 //!   by Wocar-PPO and RADIAL;
 //! - [`checkpoint`]: save/load of MLP weights, stamped with a format version and the shapes expected;
 //! - [`optim_state`]: save/load of optimiser states (burn records behind a versioned header).
 pub mod checkpoint;
+pub mod dense;
 pub mod ibp;
 pub mod mlp;
 pub mod optim_state;
 
 pub use checkpoint::{PolicyDir, load_mlp, load_policy_dir, save_mlp, save_policy_dir};
+pub use dense::{Adam, Dense, Tape};
 pub use ibp::{Bounds, ibp_bounds};
 pub use mlp::{Activation, Init, Mlp, MlpConfig};
 pub use optim_state::{load_optimizer, save_optimizer};

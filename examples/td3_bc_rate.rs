@@ -1,9 +1,8 @@
-//! TD3+BC's time per 1,000 iterations over a stage on a saved D_n, as is or with the x86 FTZ/DAZ
-//! bits set (subnormal floats flushed to zero) — the measurement behind docs/performance.md's
-//! "denormal floats" lead for the speed issue. It prints one line per 1,000 iterations.
+//! TD3+BC's time per 1,000 iterations over a stage on a saved D_n (docs/performance.md: the rate
+//! must stay flat over a stage). It prints one line per 1,000 iterations with the critic loss.
 //!
 //! ```text
-//! cargo run --release --example td3_bc_ftz -- RUN/seed-1/data-0.npz [--ftz] [--iterations 10000]
+//! cargo run --release --example td3_bc_rate -- RUN/seed-1/data-0.npz [--iterations 10000]
 //! ```
 use serl_bench::algos::backbones::td3_bc::{self, Td3BcConfig};
 use serl_bench::algos::lapse::offline::transitions;
@@ -15,7 +14,7 @@ fn main() -> anyhow::Result<()> {
         .iter()
         .find(|a| !a.starts_with("--") && a.ends_with(".npz"))
     else {
-        anyhow::bail!("usage: td3_bc_ftz DATA.npz [--ftz] [--iterations N]");
+        anyhow::bail!("usage: td3_bc_rate DATA.npz [--iterations N]");
     };
     let iterations = match args.iter().position(|a| a == "--iterations") {
         Some(i) => args
@@ -24,9 +23,6 @@ fn main() -> anyhow::Result<()> {
             .parse()?,
         None => 10_000,
     };
-    if args.iter().any(|a| a == "--ftz") {
-        flush_subnormals()?;
-    }
     let data = transitions(&Dataset::load(std::path::Path::new(path))?, true)?;
     let cfg = Td3BcConfig {
         iterations,
@@ -42,21 +38,4 @@ fn main() -> anyhow::Result<()> {
         last = std::time::Instant::now();
     })?;
     Ok(())
-}
-
-/// Sets MXCSR's flush-to-zero and denormals-are-zero bits for this thread.
-#[cfg(target_arch = "x86_64")]
-fn flush_subnormals() -> anyhow::Result<()> {
-    #[allow(deprecated)]
-    // SAFETY: only changes how this thread's SSE unit rounds subnormal results.
-    unsafe {
-        use std::arch::x86_64::{_mm_getcsr, _mm_setcsr};
-        _mm_setcsr(_mm_getcsr() | 0x8040);
-    }
-    Ok(())
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn flush_subnormals() -> anyhow::Result<()> {
-    anyhow::bail!("--ftz is implemented for x86_64 only")
 }

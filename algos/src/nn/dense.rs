@@ -1,0 +1,372 @@
+//! Fully connected networks on plain `f32` buffers with hand-written backpropagation: the hot
+//! loops' engine (TD3+BC, acting with batch 1), where burn's autodiff graph, its per-operation
+//! allocations and copies cost more than the arithmetic (docs/performance.md: the matrix products
+//! were 40 % of a TD3+BC iteration on burn-flex). The products themselves are the `gemm` crate's,
+//! the kernels burn-flex calls, with its AVX-512 kernels enabled (`x86-v4`, chosen at run time).
+//!
+//! A [`Dense`] has the layout of an [`Mlp`] (weights `[in, out]` row-major, biases `[out]`,
+//! Linear → activation → … → Linear) and converts both ways, so saved networks, checkpoints and
+//! every burn-side user are unchanged. Backpropagation per layer, z = a·W + b, h = σ(z):
+//! ∂L/∂W = aᵀ·∂L/∂z, ∂L/∂b = Σ_rows ∂L/∂z, ∂L/∂a = ∂L/∂z·Wᵀ, ∂L/∂z = ∂L/∂h ⊙ σ′ with
+//! σ′ = 1[h > 0] (ReLU) or 1 − h² (tanh) — the same products burn's autodiff forms.
+//! tests/dense_engine.rs checks outputs and gradients against burn's autodiff on the same weights.
+use super::mlp::{Activation, Mlp};
+use burn::tensor::Device;
+
+/// A network's parameters (or gradients of the same shapes), per layer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dense {
+    /// Layer widths, input first.
+    pub sizes: Vec<usize>,
+    pub activation: Activation,
+    /// Per layer, row-major `[in, out]`.
+    pub w: Vec<Vec<f32>>,
+    /// Per layer, `[out]`.
+    pub b: Vec<Vec<f32>>,
+}
+
+/// What a forward pass keeps for the backward pass: the input of every layer (the network's input
+/// first, then the hidden activations) and the output.
+#[derive(Clone, Debug, Default)]
+pub struct Tape {
+    rows: usize,
+    inputs: Vec<Vec<f32>>,
+    output: Vec<f32>,
+}
+
+impl Tape {
+    /// The network's output of the recorded pass, row-major `[rows, out]`.
+    pub fn output(&self) -> &[f32] {
+        &self.output
+    }
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+}
+
+/// `dst = [dst +] A·B` for row-major `A` `[m, k]` and `B` `[k, n]` given by (data, row stride,
+/// column stride), so that transposes are strides; `dst` is row-major `[m, n]`. One thread.
+#[allow(clippy::too_many_arguments)]
+fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    accumulate: bool,
+    (a, a_rs, a_cs): (&[f32], usize, usize),
+    (b, b_rs, b_cs): (&[f32], usize, usize),
+) {
+    assert!(dst.len() >= m * n, "matmul: destination too small");
+    assert!(m == 0 || k == 0 || a.len() > (m - 1) * a_rs + (k - 1) * a_cs);
+    assert!(n == 0 || k == 0 || b.len() > (k - 1) * b_rs + (n - 1) * b_cs);
+    // SAFETY: the asserts above keep every index gemm reads or writes inside the slices.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs as isize,
+            a_rs as isize,
+            b.as_ptr(),
+            b_cs as isize,
+            b_rs as isize,
+            if accumulate { 1.0 } else { 0.0 },
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+impl Dense {
+    /// The same network as `mlp` (its weights copied).
+    pub fn from_mlp(mlp: &Mlp) -> Dense {
+        let (w, b) = mlp.weights().into_iter().unzip();
+        Dense {
+            sizes: mlp.sizes(),
+            activation: mlp.activation(),
+            w,
+            b,
+        }
+    }
+    /// This network as a burn [`Mlp`] on `device`.
+    pub fn to_mlp(&self, device: &Device) -> Mlp {
+        let layers: Vec<(Vec<f32>, Vec<f32>)> =
+            self.w.iter().cloned().zip(self.b.iter().cloned()).collect();
+        Mlp::from_weights(&self.sizes, self.activation, &layers, device)
+    }
+    /// Zeros of this network's shapes (a gradient accumulator).
+    pub fn zeros_like(&self) -> Dense {
+        Dense {
+            sizes: self.sizes.clone(),
+            activation: self.activation,
+            w: self.w.iter().map(|w| vec![0.0; w.len()]).collect(),
+            b: self.b.iter().map(|b| vec![0.0; b.len()]).collect(),
+        }
+    }
+    pub fn input_size(&self) -> usize {
+        self.sizes[0]
+    }
+    pub fn output_size(&self) -> usize {
+        *self.sizes.last().expect("sizes")
+    }
+    /// Every parameter, layer by layer (weights then bias).
+    pub fn params_mut(&mut self) -> impl Iterator<Item = &mut Vec<f32>> {
+        self.w
+            .iter_mut()
+            .zip(self.b.iter_mut())
+            .flat_map(|(w, b)| [w, b])
+    }
+    pub fn params(&self) -> impl Iterator<Item = &Vec<f32>> {
+        self.w.iter().zip(self.b.iter()).flat_map(|(w, b)| [w, b])
+    }
+
+    /// Forward pass on `rows` inputs (row-major `[rows, in]`), recording into `tape`.
+    pub fn forward_tape(&self, x: &[f32], rows: usize, tape: &mut Tape) {
+        assert_eq!(x.len(), rows * self.input_size(), "Dense: input size");
+        let n = self.w.len();
+        tape.rows = rows;
+        tape.inputs.resize_with(n, Vec::new);
+        tape.inputs[0].clear();
+        tape.inputs[0].extend_from_slice(x);
+        for k in 0..n {
+            let (i, o) = (self.sizes[k], self.sizes[k + 1]);
+            let mut z = std::mem::take(if k + 1 < n {
+                &mut tape.inputs[k + 1]
+            } else {
+                &mut tape.output
+            });
+            z.resize(rows * o, 0.0);
+            matmul(
+                rows,
+                o,
+                i,
+                &mut z,
+                false,
+                (&tape.inputs[k], i, 1),
+                (&self.w[k], o, 1),
+            );
+            let hidden = k + 1 < n;
+            for row in z.chunks_exact_mut(o) {
+                for (v, b) in row.iter_mut().zip(&self.b[k]) {
+                    *v += b;
+                    if hidden {
+                        *v = self.activation.apply(*v);
+                    }
+                }
+            }
+            if hidden {
+                tape.inputs[k + 1] = z;
+            } else {
+                tape.output = z;
+            }
+        }
+    }
+
+    /// Backward pass of the pass recorded in `tape`, given ∂L/∂y (`[rows, out]`): adds the
+    /// parameter gradients into `grads` when given, and returns ∂L/∂x (`[rows, in]`) when
+    /// `input_grad` is set (a network used only to pass gradients on, such as the critic in an
+    /// actor loss, needs no parameter gradients).
+    pub fn backward(
+        &self,
+        tape: &Tape,
+        dy: &[f32],
+        mut grads: Option<&mut Dense>,
+        input_grad: bool,
+    ) -> Option<Vec<f32>> {
+        let (rows, n) = (tape.rows, self.w.len());
+        assert_eq!(
+            dy.len(),
+            rows * self.output_size(),
+            "Dense: output gradient size"
+        );
+        let mut dz = dy.to_vec();
+        for k in (0..n).rev() {
+            let (i, o) = (self.sizes[k], self.sizes[k + 1]);
+            let a = &tape.inputs[k];
+            if let Some(g) = grads.as_deref_mut() {
+                matmul(i, o, rows, &mut g.w[k], true, (a, 1, i), (&dz, o, 1));
+                for row in dz.chunks_exact(o) {
+                    g.b[k].iter_mut().zip(row).for_each(|(gb, d)| *gb += d);
+                }
+            }
+            if k == 0 && !input_grad {
+                return None;
+            }
+            let mut da = vec![0f32; rows * i];
+            matmul(rows, i, o, &mut da, false, (&dz, o, 1), (&self.w[k], 1, o));
+            if k > 0 {
+                da.iter_mut()
+                    .zip(a)
+                    .for_each(|(d, h)| *d *= self.activation.derivative_at_output(*h));
+            }
+            dz = da;
+        }
+        Some(dz)
+    }
+
+    /// Forward pass without a tape (acting, targets). Batch 1 runs plain loops: at these sizes a
+    /// library call costs more than the arithmetic.
+    pub fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
+        if rows == 1 {
+            return self.forward_one(x);
+        }
+        let mut tape = Tape::default();
+        self.forward_tape(x, rows, &mut tape);
+        tape.output
+    }
+
+    /// One input, by plain loops over the `[in, out]` rows of each layer.
+    pub fn forward_one(&self, x: &[f32]) -> Vec<f32> {
+        assert_eq!(x.len(), self.input_size(), "Dense: input size");
+        let n = self.w.len();
+        let mut h = x.to_vec();
+        for k in 0..n {
+            let o = self.sizes[k + 1];
+            let mut z = self.b[k].clone();
+            for (xi, wrow) in h.iter().zip(self.w[k].chunks_exact(o)) {
+                z.iter_mut().zip(wrow).for_each(|(zj, wij)| *zj += xi * wij);
+            }
+            if k + 1 < n {
+                z.iter_mut().for_each(|v| *v = self.activation.apply(*v));
+            }
+            h = z;
+        }
+        h
+    }
+
+    /// Polyak averaging: self ← τ·source + (1 − τ)·self, parameter by parameter (as
+    /// [`Mlp::polyak_from`]).
+    pub fn polyak_from(&mut self, source: &Dense, tau: f32) {
+        for (t, s) in self.params_mut().zip(source.params()) {
+            t.iter_mut()
+                .zip(s)
+                .for_each(|(t, s)| *t = *t * (1.0 - tau) + s * tau);
+        }
+    }
+}
+
+impl Activation {
+    /// σ(z). Tanh is `f32::tanh` here; burn-side networks use [`super::mlp::tanh`], which differs
+    /// by ≤ 1.8e-7.
+    pub fn apply(self, z: f32) -> f32 {
+        match self {
+            Activation::Relu => z.max(0.0),
+            Activation::Tanh => z.tanh(),
+        }
+    }
+    /// σ′ expressed through the output h = σ(z).
+    pub fn derivative_at_output(self, h: f32) -> f32 {
+        match self {
+            Activation::Relu => {
+                if h > 0.0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            Activation::Tanh => 1.0 - h * h,
+        }
+    }
+}
+
+/// Adam (Kingma & Ba 2015) in burn's form, so that moving a loop off burn keeps its optimiser:
+/// m ← β₁m + (1 − β₁)g, v ← β₂v + (1 − β₂)g², θ ← θ − lr · m·c / (√v + ε·√(1 − β₂ᵗ)) with
+/// c = √(1 − β₂ᵗ) / (1 − β₁ᵗ); burn's defaults β₁ = 0.9, β₂ = 0.999, ε = 1e-5 (PyTorch's ε is
+/// 1e-8; burn's is kept, as the burn-side loops used it).
+#[derive(Clone, Debug)]
+pub struct Adam {
+    pub beta_1: f32,
+    pub beta_2: f32,
+    pub epsilon: f32,
+    time: i32,
+    m: Dense,
+    v: Dense,
+}
+
+impl Adam {
+    /// An optimiser for `net`'s parameters with burn's defaults.
+    pub fn new(net: &Dense) -> Adam {
+        Adam {
+            beta_1: 0.9,
+            beta_2: 0.999,
+            epsilon: 1e-5,
+            time: 0,
+            m: net.zeros_like(),
+            v: net.zeros_like(),
+        }
+    }
+    /// One step of `net` along `grads` with learning rate `lr`.
+    pub fn step(&mut self, lr: f64, net: &mut Dense, grads: &Dense) {
+        self.time += 1;
+        let (b1, b2) = (self.beta_1, self.beta_2);
+        let bc2_sqrt = (1.0 - b2.powi(self.time)).sqrt();
+        let c = bc2_sqrt / (1.0 - b1.powi(self.time));
+        let eps = self.epsilon * bc2_sqrt;
+        let lr = lr as f32;
+        let moments = self.m.params_mut().zip(self.v.params_mut());
+        for ((p, g), (m, v)) in net.params_mut().zip(grads.params()).zip(moments) {
+            for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+                *m = *m * b1 + g * (1.0 - b1);
+                *v = *v * b2 + g * g * (1.0 - b2);
+                *p -= (*m * c / (v.sqrt() + eps)) * lr;
+            }
+        }
+    }
+}
+
+/// Sets every value of `grads` to zero (before the next accumulation).
+pub fn zero(grads: &mut Dense) {
+    grads.params_mut().for_each(|p| p.fill(0.0));
+}
+
+/// While alive, this thread flushes subnormal floats to zero (x86 MXCSR FTZ and DAZ bits); the
+/// previous mode comes back on drop, so code after the loop (MuJoCo stepping, say) is untouched.
+/// Training loops hold one: gradients and Adam moments drift into the subnormal range, where each
+/// operation costs ≈ 100 cycles — TD3+BC's iterations ran 2.4× slower by the end of a stage without
+/// it (docs/performance.md). Values below 1.2e-38 become 0: no learning result can depend on them,
+/// and the loop stays deterministic. A no-op on other architectures.
+pub struct FlushSubnormals {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+impl FlushSubnormals {
+    pub fn new() -> FlushSubnormals {
+        #[cfg(target_arch = "x86_64")]
+        #[allow(deprecated)]
+        // SAFETY: only this thread's SSE rounding of subnormal results changes; restored on drop.
+        unsafe {
+            use std::arch::x86_64::{_mm_getcsr, _mm_setcsr};
+            let saved = _mm_getcsr();
+            _mm_setcsr(saved | 0x8040);
+            FlushSubnormals { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        FlushSubnormals {}
+    }
+}
+
+impl Default for FlushSubnormals {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for FlushSubnormals {
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        #[allow(deprecated)]
+        // SAFETY: restores the mode saved by `new` on this thread.
+        unsafe {
+            std::arch::x86_64::_mm_setcsr(self.saved);
+        }
+    }
+}
