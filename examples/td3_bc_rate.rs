@@ -2,7 +2,7 @@
 //! must stay flat over a stage). It prints one line per 1,000 iterations with the critic loss.
 //!
 //! ```text
-//! cargo run --release --example td3_bc_rate -- RUN/seed-1/data-0.npz [--iterations 10000]
+//! cargo run --release --example td3_bc_rate -- RUN/seed-1/data-0.npz [--iterations 10000] [--smoothing]
 //! ```
 use serl_bench::algos::backbones::td3_bc::{self, Td3BcConfig};
 use serl_bench::algos::lapse::offline::transitions;
@@ -14,7 +14,7 @@ fn main() -> anyhow::Result<()> {
         .iter()
         .find(|a| !a.starts_with("--") && a.ends_with(".npz"))
     else {
-        anyhow::bail!("usage: td3_bc_rate DATA.npz [--iterations N]");
+        anyhow::bail!("usage: td3_bc_rate DATA.npz [--iterations N] [--smoothing]");
     };
     let iterations = match args.iter().position(|a| a == "--iterations") {
         Some(i) => args
@@ -24,8 +24,15 @@ fn main() -> anyhow::Result<()> {
         None => 10_000,
     };
     let data = transitions(&Dataset::load(std::path::Path::new(path))?, true)?;
+    // `--smoothing`: Lapse's variant (Eq. 41 term with weight 0.1).
+    let smoothing_weight = if args.iter().any(|a| a == "--smoothing") {
+        0.1
+    } else {
+        0.0
+    };
     let cfg = Td3BcConfig {
         iterations,
+        smoothing_weight,
         ..Td3BcConfig::default()
     };
     let mut last = std::time::Instant::now();

@@ -23,13 +23,11 @@ fn random(n: usize, rng: &mut StdRng) -> Vec<f32> {
     (0..n).map(|_| rng.random_range(-1.5f32..1.5)).collect()
 }
 
+/// (∂W, ∂b) of one layer.
+type LayerGrads = (Vec<f32>, Vec<f32>);
+
 /// burn's gradients of L = Σ y ⊙ c for the input `x` `[rows, in]`: per layer (∂W, ∂b), and ∂x.
-fn burn_grads(
-    mlp: &Mlp,
-    x: &[f32],
-    c: &[f32],
-    rows: usize,
-) -> (Vec<(Vec<f32>, Vec<f32>)>, Vec<f32>) {
+fn burn_grads(mlp: &Mlp, x: &[f32], c: &[f32], rows: usize) -> (Vec<LayerGrads>, Vec<f32>) {
     let dev = device().autodiff();
     let sizes = mlp.sizes();
     let net = Mlp::from_weights(&sizes, mlp.activation(), &mlp.weights(), &dev);

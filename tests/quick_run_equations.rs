@@ -145,6 +145,60 @@ fn ensembles_blend_per_eq_8(seed_dir: &Path, r: &Value) {
     }
 }
 
+/// Every member acts as its burn network does: the acting path (nn::dense, plain loops) gives the
+/// actions and reconstructions of a burn forward pass on the same weights, to f32 rounding.
+fn acting_equals_the_burn_networks(seed_dir: &Path) {
+    let p = LapsePolicy::load(&seed_dir.join("policy-stage-2")).unwrap();
+    let dev = serl_algos::nn::device();
+    let near = |got: &[f32], want: &[f32], what: &str| {
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(want) {
+            assert!(
+                (g - w).abs() <= 1e-5 * (1.0 + w.abs()),
+                "{what}: {got:?} vs burn {want:?}"
+            );
+        }
+    };
+    for s in observations(p.pi0.obs_rms.mean.len()) {
+        let burn = p.pi0.actor.forward_one(&p.pi0.normalize(&s), &dev);
+        near(&p.pi0.mean(&s), &burn, "π_0's mean");
+    }
+    for (k, st) in p.stages.iter().enumerate() {
+        for s in observations(st.obs_dim) {
+            if let Some(off) = &st.offline {
+                let x: Vec<f32> = (0..s.len())
+                    .map(|j| (s[j] as f32 - off.mean[j]) / off.std[j])
+                    .collect();
+                let burn: Vec<f32> = off
+                    .actor
+                    .forward_one(&x, &dev)
+                    .iter()
+                    .map(|u| off.max_action * u.tanh())
+                    .collect();
+                near(&off.act(&s), &burn, &format!("π^off_{}", k + 1));
+            }
+            if let Some(g) = &st.recon {
+                let x: Vec<f32> = (0..s.len())
+                    .map(|j| ((s[j] - g.in_mean[j] as f64) / g.in_std[j] as f64) as f32)
+                    .collect();
+                let y = g.generator.forward_one(&x, &dev);
+                let burn: Vec<f32> = y
+                    .iter()
+                    .zip(g.out_mean.iter().zip(&g.out_std))
+                    .map(|(v, (m, sd))| (*v as f64 * *sd as f64 + *m as f64) as f32)
+                    .collect();
+                let got: Vec<f32> = g
+                    .reconstruct(&s)
+                    .unwrap()
+                    .iter()
+                    .map(|v| *v as f32)
+                    .collect();
+                near(&got, &burn, &format!("g_{k}"));
+            }
+        }
+    }
+}
+
 #[test]
 fn a_quick_run_follows_the_equations() {
     let t0 = std::time::Instant::now();
@@ -167,6 +221,7 @@ fn a_quick_run_follows_the_equations() {
     normalised_score_per_seed_and_over_seeds(&r);
     kappa_and_beta_of_every_stage(&r);
     ensembles_blend_per_eq_8(&out.join("seed-0"), &r);
+    acting_equals_the_burn_networks(&out.join("seed-0"));
     println!("quick run and checks {:.1} s", t0.elapsed().as_secs_f64());
     let _ = std::fs::remove_dir_all(out);
     let _ = std::fs::remove_dir_all(cache);

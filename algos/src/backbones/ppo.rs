@@ -22,7 +22,7 @@ pub use super::ppo_log::PpoLogRow;
 use super::train_checkpoint::{self, Checkpointable, RngState, Saved, SavedParts, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::{
-    Activation, Mlp, MlpConfig, device, load_mlp, load_optimizer, load_policy_dir, save_mlp,
+    Activation, Dense, Mlp, MlpConfig, device, load_mlp, load_optimizer, load_policy_dir, save_mlp,
     save_optimizer, save_policy_dir,
 };
 use burn::grad_clipping::GradientClippingConfig;
@@ -158,7 +158,8 @@ pub struct PpoPolicy {
     pub log_std: Vec<f32>,
     pub obs_rms: RunningMeanStd,
     pub obs_clip: f64,
-    device: Device,
+    /// `actor` on plain buffers, for acting (batch 1 by plain loops: ≈ 1 µs, burn ≈ 4 µs).
+    fast: Dense,
 }
 
 impl PpoPolicy {
@@ -168,7 +169,7 @@ impl PpoPolicy {
     }
     /// The action mean for a raw observation.
     pub fn mean(&self, obs: &[f64]) -> Vec<f32> {
-        self.actor.forward_one(&self.normalize(obs), &self.device)
+        self.fast.forward_one(&self.normalize(obs))
     }
     /// The mean (`deterministic`) or a sample of N(mean, exp(log_std)²).
     pub fn act(&self, obs: &[f64], deterministic: bool, rng: &mut StdRng) -> Vec<f32> {
@@ -206,12 +207,12 @@ impl PpoPolicy {
         }
         let obs_clip: f64 = p.field("obs_clip").unwrap_or(10.0);
         Ok(PpoPolicy {
+            fast: Dense::from_mlp(&p.actor),
             actor: p.actor,
             actor_config: p.config,
             log_std,
             obs_rms,
             obs_clip,
-            device,
         })
     }
 }
@@ -387,7 +388,6 @@ struct Trainer<'a, H> {
     global_step: usize,
     log: Vec<PpoLogRow>,
     train_dev: Device,
-    plain: Device,
 }
 
 impl<'a, H: PpoHooks> Trainer<'a, H> {
@@ -434,7 +434,6 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
             global_step: 0,
             log: Vec::new(),
             train_dev,
-            plain: device(),
         })
     }
 
@@ -454,9 +453,7 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
         let acting = self.model.valid();
         let log_std = log_std_of(&acting)?;
         let buf = self.collect(&acting, &log_std)?;
-        let next_value = acting
-            .critic
-            .forward_one(&self.stepper.next_obs, &self.plain)[0];
+        let next_value = Dense::from_mlp(&acting.critic).forward_one(&self.stepper.next_obs)[0];
         let adv = gae(
             &buf.rew,
             &buf.val,
@@ -516,13 +513,18 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
             ep_r: Vec::new(),
             ep_l: Vec::new(),
         };
+        // The networks on plain buffers for the batch-1 forward passes of every step.
+        let (actor, critic) = (
+            Dense::from_mlp(&acting.actor),
+            Dense::from_mlp(&acting.critic),
+        );
         for t in 0..t_n {
             self.global_step += 1;
             let obs = &self.stepper.next_obs;
             b.obs.extend_from_slice(obs);
             b.done[t] = self.stepper.next_done;
-            let mean = acting.actor.forward_one(obs, &self.plain);
-            b.val[t] = acting.critic.forward_one(obs, &self.plain)[0];
+            let mean = actor.forward_one(obs);
+            b.val[t] = critic.forward_one(obs)[0];
             let mut a = Vec::with_capacity(ad);
             let mut lp = 0.0f32;
             for (m, ls) in mean.iter().zip(log_std) {
@@ -551,6 +553,8 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
     /// returns the summed diagnostics (value, policy loss, entropy, approx. KL, clip fraction)
     /// and the number of minibatches.
     fn update(mut self, buf: &Buffer, adv: &[f32], ret: &[f32], lr: f64) -> (Self, [f32; 5], f32) {
+        // Learning only: the rollouts' physics keeps the default float mode.
+        let _ftz = crate::nn::dense::FlushSubnormals::new();
         let t_n = self.cfg.num_steps;
         let mb = t_n / self.cfg.num_minibatches;
         let mut idx: Vec<usize> = (0..t_n).collect();
@@ -644,12 +648,12 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
         let log_std = log_std_of(&acting)?;
         Ok((
             PpoPolicy {
+                fast: Dense::from_mlp(&acting.actor),
                 actor: acting.actor,
                 actor_config: self.actor_cfg,
                 log_std,
                 obs_rms: self.stepper.obs_rms,
                 obs_clip: self.cfg.obs_clip,
-                device: self.plain,
             },
             self.log,
         ))

@@ -32,7 +32,7 @@
 //! `adversarial: false` drops the discriminator and trains g_n on λ·L_Lp alone (plain
 //! regression), for ablations.
 use crate::error::{AlgoError, Result};
-use crate::nn::{Activation, Mlp, MlpConfig, device, load_mlp, save_mlp};
+use crate::nn::{Activation, Dense, Mlp, MlpConfig, device, load_mlp, save_mlp};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::activation::log_sigmoid;
@@ -112,7 +112,8 @@ pub struct Reconstructor {
     pub out_std: Vec<f32>,
     /// The settings it was trained with.
     pub config: ReconConfig,
-    device: Device,
+    /// `generator` on plain buffers, for reconstructing.
+    fast: Dense,
 }
 
 /// What `reconstructor.json` holds.
@@ -172,12 +173,7 @@ impl Reconstructor {
             return Ok(Vec::new());
         }
         let x = standardise(rows, nd, &self.in_mean, &self.in_std);
-        let y = self
-            .generator
-            .forward(t2(x, n, nd, &self.device))
-            .into_data()
-            .try_to_vec::<f32>()
-            .expect("f32 output");
+        let y = self.fast.forward(&x, n);
         Ok(y.chunks(od)
             .flat_map(|r| {
                 r.iter()
@@ -268,6 +264,7 @@ impl Reconstructor {
             &device,
         )?;
         Ok(Reconstructor {
+            fast: Dense::from_mlp(&generator),
             generator,
             generator_config: meta.generator,
             in_mean: meta.in_mean,
@@ -275,7 +272,6 @@ impl Reconstructor {
             out_mean: meta.out_mean,
             out_std: meta.out_std,
             config: meta.config,
-            device,
         })
     }
 }
@@ -477,6 +473,7 @@ pub fn train(
     }
     Ok((
         Reconstructor {
+            fast: Dense::from_mlp(&generator.valid()),
             generator: generator.valid(),
             generator_config: g_cfg,
             in_mean,
@@ -484,7 +481,6 @@ pub fn train(
             out_mean,
             out_std,
             config: cfg.clone(),
-            device: device(),
         },
         log,
     ))
