@@ -123,3 +123,42 @@ fn ant_contact_forces_in_the_panel_are_clipped_like_the_observation() {
     env.read_sensors(&[i], &mut f).unwrap();
     assert!(f.iter().all(|v| (-1.0..=1.0).contains(v)));
 }
+
+#[test]
+fn relative_positions_are_xpos_minus_the_torso_and_stay_bounded() {
+    // HalfCheetah runs forward under a fixed gait: the shin's world x grows, its position
+    // measured from the torso does not.
+    let mut env = make("halfcheetah").unwrap();
+    env.reset(Some(1)).unwrap();
+    let panel = env.sensor_panel().to_vec();
+    let idx = |n: &str| sensor_index(&panel, n).unwrap();
+    assert!(
+        sensor_index(&panel, "xrel/torso").is_err(),
+        "the root has no xrel"
+    );
+    let (mut first_x, mut last_x, mut max_rel) = (None, 0.0, 0f64);
+    for t in 0..400 {
+        let phase = t as f32 * 0.3;
+        let a: Vec<f32> = (0..6).map(|j| (phase + j as f32).sin()).collect();
+        env.step(&Action::Continuous(a)).unwrap();
+        let (mut rel, mut shin, mut torso) = (Vec::new(), Vec::new(), Vec::new());
+        env.read_sensors(&[idx("xrel/fshin")], &mut rel).unwrap();
+        env.read_sensors(&[idx("xpos/fshin")], &mut shin).unwrap();
+        env.read_sensors(&[idx("xpos/torso")], &mut torso).unwrap();
+        for i in 0..3 {
+            assert_eq!(rel[i], shin[i] - torso[i], "xrel = xpos − xpos(torso)");
+        }
+        max_rel = max_rel.max(rel.iter().fold(0f64, |m, v| m.max(v.abs())));
+        first_x.get_or_insert(shin[0]);
+        last_x = shin[0];
+    }
+    let travelled = (last_x - first_x.unwrap()).abs();
+    assert!(
+        travelled > 0.5,
+        "the gait should carry the cheetah: {travelled} m"
+    );
+    assert!(
+        max_rel < 1.5,
+        "a limb stays within a body length of the torso: {max_rel}"
+    );
+}

@@ -218,6 +218,10 @@ pub const SCHEDULES: &[(&str, &str)] = &[
         "Table 2: remove → rotate +(30±5)° → add → rotate −(30±5)° → linear map w/ noise (pixels: remove patches → distractors → rotate → add patches → linear map)",
     ),
     (
+        "paper-world",
+        "paper, with the added limb sensor's position in the world frame (xpos: grows with the distance run; the schedule before 2026-12-16)",
+    ),
+    (
         "paper-15",
         "15 stages: paper, then 5 × (rotate ±(30±5)° on consecutive planes → linear map w/ noise)",
     ),
@@ -239,7 +243,25 @@ pub struct Schedule {
 /// The sensors the `paper` schedule removes and adds, per task. HalfCheetah follows Figure 4 (the
 /// backward shin's sensor wears out; a new one goes on the forward shin); the others replace one
 /// joint's encoder by a body sensor (position and com velocity) elsewhere on the leg.
-pub fn paper_sensors(task: &str) -> Option<(Vec<&'static str>, Vec<&'static str>)> {
+///
+/// The added position is `xrel/<body>`, the limb's position measured from the torso: bounded and
+/// stationary, what a marker or an IMU-based estimate on a real robot gives. With `world` it is
+/// `xpos/<body>` (the `paper-world` schedule), the world-frame position, whose x grows with the
+/// distance run (≈ 16 m in a good Hopper episode) — a value outside anything D_n covers at the next
+/// stage, and the reason Gymnasium leaves x out of the observations.
+pub fn paper_sensors(task: &str, world: bool) -> Option<(Vec<String>, Vec<String>)> {
+    let (remove, add) = paper_sensors_world(task)?;
+    let add = add
+        .iter()
+        .map(|a| match (world, a.strip_prefix("xpos/")) {
+            (false, Some(body)) => format!("xrel/{body}"),
+            _ => a.to_string(),
+        })
+        .collect();
+    Some((strings(&remove), add))
+}
+
+fn paper_sensors_world(task: &str) -> Option<(Vec<&'static str>, Vec<&'static str>)> {
     Some(match task {
         "Hopper-v5" => (
             vec!["qpos/foot_joint", "qvel/foot_joint"],
@@ -340,16 +362,13 @@ impl Schedule {
                     stages: s,
                 })
             }
-            "paper" | "paper-15" => {
-                let (remove, add) = paper_sensors(task).ok_or_else(|| need(name))?;
+            "paper" | "paper-world" | "paper-15" => {
+                let world = name == "paper-world";
+                let (remove, add) = paper_sensors(task, world).ok_or_else(|| need(name))?;
                 let mut s = vec![
-                    OpSpec::RemoveSensors {
-                        sensors: strings(&remove),
-                    },
+                    OpSpec::RemoveSensors { sensors: remove },
                     rotate(1.0, PairMode::Physical),
-                    OpSpec::AddSensors {
-                        sensors: strings(&add),
-                    },
+                    OpSpec::AddSensors { sensors: add },
                     rotate(-1.0, PairMode::Physical),
                     linear(),
                 ];

@@ -4,7 +4,11 @@
 //! - `qpos/<joint>`: joint positions (`data.qpos`); a free joint gives `<j>_x`, `<j>_y`, `<j>_z`, `<j>_quat`;
 //! - `qvel/<joint>`: joint velocities (`data.qvel`), clipped as the task's observation clips them;
 //!   a free joint gives `<j>_vx`, `<j>_vy`, `<j>_vz`, `<j>_wx`, `<j>_wy`, `<j>_wz`;
-//! - `xpos/<body>`: Cartesian body position (`data.xpos`, 3);
+//! - `xpos/<body>`: Cartesian body position (`data.xpos`, 3), world frame: on a robot that walks,
+//!   its x (and y) grow with the distance covered;
+//! - `xrel/<body>`: the body's position relative to the root body of its tree (`data.xpos[b] −
+//!   data.xpos[body_rootid[b]]`, world axes, 3) — a marker on a limb measured from the torso, bounded
+//!   and stationary however far the robot goes; for every body but the roots;
 //! - `cvel/<body>`: com-based body velocity, rotational then linear (`data.cvel`, 6);
 //! - `cfrc_ext/<body>`: com-based external (contact) force on the body (`data.cfrc_ext`, 6), clipped
 //!   to the task's contact-force range where it has one (Ant);
@@ -43,6 +47,10 @@ enum Source {
     },
     Xpos {
         body: usize,
+    },
+    Xrel {
+        body: usize,
+        root: usize,
     },
     Cvel {
         body: usize,
@@ -138,6 +146,15 @@ impl Panel {
                 format!("data.xpos[{b}]"),
                 Source::Xpos { body: b },
             ));
+            let root = m.body_rootid()[b] as usize;
+            if root != b {
+                let r = name(MjtObjBase::mjOBJ_BODY, root);
+                groups.push((
+                    format!("xrel/{n}"),
+                    format!("data.xpos[{b}] − data.xpos[{root}] ({r})"),
+                    Source::Xrel { body: b, root },
+                ));
+            }
             groups.push((
                 format!("cvel/{n}"),
                 format!("data.cvel[{b}] (rot, lin)"),
@@ -170,7 +187,7 @@ impl Panel {
 
         let dim = |s: &Source| match s {
             Source::Qpos { len, .. } | Source::Qvel { len, .. } => *len,
-            Source::Xpos { .. } => 3,
+            Source::Xpos { .. } | Source::Xrel { .. } => 3,
             Source::Cvel { .. } | Source::CfrcExt { .. } => 6,
             Source::Contact { .. } => 1,
         };
@@ -236,6 +253,10 @@ impl Panel {
                 }
             }
             Source::Xpos { body } => out.extend_from_slice(&sim.xpos()[body]),
+            Source::Xrel { body, root } => {
+                let (p, r) = (sim.xpos()[body], sim.xpos()[root]);
+                out.extend((0..3).map(|i| p[i] - r[i]));
+            }
             Source::Cvel { body } => out.extend_from_slice(&sim.cvel()[body]),
             Source::CfrcExt { body, clip } => {
                 let f = &sim.cfrc_ext()[body];

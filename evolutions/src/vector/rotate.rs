@@ -75,7 +75,7 @@ pub fn physical_pairs(input: &Layout) -> Vec<[usize; 2]> {
     for (s, off) in input.segments().iter().zip(input.offsets()) {
         let kind = s.name.split('/').next().unwrap_or("");
         match (kind, s.dim) {
-            ("xpos", 3) => pairs.push([off + plane[0], off + plane[1]]),
+            ("xpos" | "xrel", 3) => pairs.push([off + plane[0], off + plane[1]]),
             ("cvel" | "cfrc_ext", 6) => {
                 pairs.push([off + plane[0], off + plane[1]]);
                 pairs.push([off + 3 + plane[0], off + 3 + plane[1]]);
