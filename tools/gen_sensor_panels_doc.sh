@@ -14,7 +14,9 @@ bin=${SERL_BENCH:-target/debug/serl-bench}
   echo "(\"a sensor wears out\")."
   echo
   echo "Group kinds: \`qpos/<joint>\` joint positions; \`qvel/<joint>\` joint velocities (clipped to ±10 on Hopper and"
-  echo "Walker2d, as their observations are); \`xpos/<body>\` Cartesian body positions; \`cvel/<body>\` com-based body"
+  echo "Walker2d, as their observations are); \`xpos/<body>\` Cartesian body positions (world frame: x grows with the"
+  echo "distance run); \`xrel/<body>\` the body's position measured from the root body of its tree (the torso), in world"
+  echo "axes — bounded and stationary, the paper schedule's added sensor; \`cvel/<body>\` com-based body"
   echo "velocities (rotational, then linear); \`cfrc_ext/<body>\` com-based external (contact) forces (clipped to"
   echo "\`contact_force_range\` on Ant); \`contact/<geom>\` 1 when the geom touches anything, else 0. \`xpos\`, \`cvel\` and"
   echo "\`cfrc_ext\` come from the kinematics MuJoCo computes inside \`mj_step\` (plus \`mj_rnePostConstraint\`), so they"

@@ -229,11 +229,8 @@ impl Dense {
         let n = self.w.len();
         let mut h = x.to_vec();
         for k in 0..n {
-            let o = self.sizes[k + 1];
             let mut z = self.b[k].clone();
-            for (xi, wrow) in h.iter().zip(self.w[k].chunks_exact(o)) {
-                z.iter_mut().zip(wrow).for_each(|(zj, wij)| *zj += xi * wij);
-            }
+            layer_one(&h, &self.w[k], &mut z);
             if k + 1 < n {
                 z.iter_mut().for_each(|v| *v = self.activation.apply(*v));
             }
@@ -253,13 +250,73 @@ impl Dense {
     }
 }
 
+/// z += Σ_i x_i · W[i, :] for row-major `w` `[x.len(), z.len()]`. The same loop compiled for
+/// AVX-512 or AVX2 when the CPU has them (chosen at run time; the default x86-64 target has SSE2
+/// only, 4 lanes): a 256-256 layer is ≈ 65k multiply-adds. Rust never fuses a multiply and an add,
+/// so every variant rounds alike and gives the same bits.
+fn layer_one(x: &[f32], w: &[f32], z: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports the features the function is compiled for.
+            return unsafe { layer_one_avx512(x, w, z) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: as above.
+            return unsafe { layer_one_avx2(x, w, z) };
+        }
+    }
+    layer_one_plain(x, w, z)
+}
+
+/// Outputs in blocks of [`BLOCK`] held in registers while every input row streams past: each
+/// output is still b_j + x_0 W_0j + x_1 W_1j + … in that order (the plain loop's rounding).
+const BLOCK: usize = 64;
+
+#[inline(always)]
+fn layer_one_plain(x: &[f32], w: &[f32], z: &mut [f32]) {
+    let o = z.len();
+    let mut j0 = 0;
+    while j0 + BLOCK <= o {
+        let mut acc = [0f32; BLOCK];
+        acc.copy_from_slice(&z[j0..j0 + BLOCK]);
+        for (i, xi) in x.iter().enumerate() {
+            let row = &w[i * o + j0..i * o + j0 + BLOCK];
+            acc.iter_mut().zip(row).for_each(|(a, wij)| *a += xi * wij);
+        }
+        z[j0..j0 + BLOCK].copy_from_slice(&acc);
+        j0 += BLOCK;
+    }
+    if j0 < o {
+        for (xi, wrow) in x.iter().zip(w.chunks_exact(o)) {
+            z[j0..]
+                .iter_mut()
+                .zip(&wrow[j0..])
+                .for_each(|(zj, wij)| *zj += xi * wij);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn layer_one_avx512(x: &[f32], w: &[f32], z: &mut [f32]) {
+    layer_one_plain(x, w, z)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn layer_one_avx2(x: &[f32], w: &[f32], z: &mut [f32]) {
+    layer_one_plain(x, w, z)
+}
+
 impl Activation {
-    /// σ(z). Tanh is `f32::tanh` here; burn-side networks use [`super::mlp::tanh`], which differs
-    /// by ≤ 1.8e-7.
+    /// σ(z). Tanh is 1 − 2/(e^{2z} + 1), the form of burn-side networks ([`super::mlp::tanh`]):
+    /// the C library's `tanhf` costs ≈ 20 ns, 2.6 µs of a 64-64 policy's 3 µs; this ≈ 5 ns. It
+    /// saturates to ±1 exactly and differs from `tanhf` by ≤ 1.8e-7.
     pub fn apply(self, z: f32) -> f32 {
         match self {
             Activation::Relu => z.max(0.0),
-            Activation::Tanh => z.tanh(),
+            Activation::Tanh => 1.0 - 2.0 / ((2.0 * z).exp() + 1.0),
         }
     }
     /// σ′ expressed through the output h = σ(z).
