@@ -66,46 +66,58 @@ fn burn_grads(mlp: &Mlp, x: &[f32], c: &[f32], rows: usize) -> (Vec<LayerGrads>,
 #[test]
 fn forward_and_gradients_equal_burns() {
     let mut rng = StdRng::seed_from_u64(3);
-    for activation in [Activation::Relu, Activation::Tanh] {
-        for rows in [1, 5, 37] {
-            let mlp = MlpConfig::new(vec![6, 9, 8, 3], activation).init(&device(), &mut rng);
-            let dense = Dense::from_mlp(&mlp);
-            let x = random(rows * 6, &mut rng);
-            let c = random(rows * 3, &mut rng);
-            let burn_y = mlp
-                .forward(Tensor::<2>::from_data(
-                    TensorData::new(x.clone(), [rows, 6]),
-                    &device(),
-                ))
-                .into_data()
-                .try_to_vec::<f32>()
-                .unwrap();
-            let mut tape = Tape::default();
-            dense.forward_tape(&x, rows, &mut tape);
-            close(tape.output(), &burn_y, 1e-5, "forward");
-            close(
-                &dense.forward(&x, rows),
-                &burn_y,
-                1e-5,
-                "forward without tape",
-            );
-            let one = dense.forward_one(&x[..6]);
-            close(&one, &burn_y[..3], 1e-5, "forward_one");
-
-            let (want_layers, want_dx) = burn_grads(&mlp, &x, &c, rows);
-            let mut grads = dense.zeros_like();
-            let dx = dense.backward(&tape, &c, Some(&mut grads), true).unwrap();
-            close(&dx, &want_dx, 1e-5, "input gradient");
-            for (k, (gw, gb)) in want_layers.iter().enumerate() {
-                close(&grads.w[k], gw, 1e-5, &format!("∂W{k}"));
-                close(&grads.b[k], gb, 1e-5, &format!("∂b{k}"));
+    // Small layers, and layers with full 64-output blocks, their tails and input rows past the
+    // last four (the batch-1 loop's paths).
+    for sizes in [vec![6, 9, 8, 3], vec![10, 130, 70, 3]] {
+        let (i0, out) = (sizes[0], *sizes.last().unwrap());
+        for activation in [Activation::Relu, Activation::Tanh] {
+            for rows in [1, 5, 37] {
+                let mlp = MlpConfig::new(sizes.clone(), activation).init(&device(), &mut rng);
+                check_against_burn(
+                    &mlp,
+                    &random(rows * i0, &mut rng),
+                    &random(rows * out, &mut rng),
+                    rows,
+                );
             }
-            // A second backward accumulates; without `input_grad` nothing is returned.
-            assert!(dense.backward(&tape, &c, Some(&mut grads), false).is_none());
-            let doubled: Vec<f32> = want_layers[0].0.iter().map(|g| 2.0 * g).collect();
-            close(&grads.w[0], &doubled, 1e-5, "accumulated ∂W0");
         }
     }
+}
+
+/// Outputs and gradients of `mlp` on `x` `[rows, in]` for L = Σ y ⊙ c, engine against burn.
+fn check_against_burn(mlp: &Mlp, x: &[f32], c: &[f32], rows: usize) {
+    let (i0, out) = (mlp.sizes()[0], *mlp.sizes().last().unwrap());
+    let dense = Dense::from_mlp(mlp);
+    let input = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [rows, i0]), &device());
+    let burn_y = mlp.forward(input).into_data().try_to_vec::<f32>().unwrap();
+    let mut tape = Tape::default();
+    dense.forward_tape(x, rows, &mut tape);
+    close(tape.output(), &burn_y, 1e-5, "forward");
+    close(
+        &dense.forward(x, rows),
+        &burn_y,
+        1e-5,
+        "forward without tape",
+    );
+    close(
+        &dense.forward_one(&x[..i0]),
+        &burn_y[..out],
+        1e-5,
+        "forward_one",
+    );
+
+    let (want_layers, want_dx) = burn_grads(mlp, x, c, rows);
+    let mut grads = dense.zeros_like();
+    let dx = dense.backward(&tape, c, Some(&mut grads), true).unwrap();
+    close(&dx, &want_dx, 1e-5, "input gradient");
+    for (k, (gw, gb)) in want_layers.iter().enumerate() {
+        close(&grads.w[k], gw, 1e-5, &format!("∂W{k}"));
+        close(&grads.b[k], gb, 1e-5, &format!("∂b{k}"));
+    }
+    // A second backward accumulates; without `input_grad` nothing is returned.
+    assert!(dense.backward(&tape, c, Some(&mut grads), false).is_none());
+    let doubled: Vec<f32> = want_layers[0].0.iter().map(|g| 2.0 * g).collect();
+    close(&grads.w[0], &doubled, 1e-5, "accumulated ∂W0");
 }
 
 #[test]

@@ -269,30 +269,44 @@ fn layer_one(x: &[f32], w: &[f32], z: &mut [f32]) {
     layer_one_plain(x, w, z)
 }
 
-/// Outputs in blocks of [`BLOCK`] held in registers while every input row streams past: each
-/// output is still b_j + x_0 W_0j + x_1 W_1j + … in that order (the plain loop's rounding).
+/// Outputs in blocks of [`BLOCK`] held in registers while the input rows stream past, four rows
+/// at a time: z_j += (x_i W_ij + x_{i+1} W_{i+1,j}) + (x_{i+2} W_{i+2,j} + x_{i+3} W_{i+3,j}), so the
+/// chain of additions into each output — what bounds a 256-256 layer — is a quarter as long.
+/// Outputs past the last full block (and input rows past the last four) add one row at a time.
+/// Every variant below compiles this same code, and Rust never fuses a multiply with an add, so
+/// all give the same bits.
 const BLOCK: usize = 64;
 
 #[inline(always)]
 fn layer_one_plain(x: &[f32], w: &[f32], z: &mut [f32]) {
     let o = z.len();
-    let mut j0 = 0;
-    while j0 + BLOCK <= o {
-        let mut acc = [0f32; BLOCK];
-        acc.copy_from_slice(&z[j0..j0 + BLOCK]);
-        for (i, xi) in x.iter().enumerate() {
-            let row = &w[i * o + j0..i * o + j0 + BLOCK];
-            acc.iter_mut().zip(row).for_each(|(a, wij)| *a += xi * wij);
+    let quads = x.len() / 4 * 4;
+    let full_blocks = o / BLOCK * BLOCK;
+    for j0 in (0..full_blocks).step_by(BLOCK) {
+        let row = |i: usize| -> &[f32; BLOCK] {
+            w[i * o + j0..i * o + j0 + BLOCK]
+                .try_into()
+                .expect("a full block")
+        };
+        let mut acc: [f32; BLOCK] = z[j0..j0 + BLOCK].try_into().expect("a full block");
+        for i in (0..quads).step_by(4) {
+            let (r0, r1, r2, r3) = (row(i), row(i + 1), row(i + 2), row(i + 3));
+            let (x0, x1, x2, x3) = (x[i], x[i + 1], x[i + 2], x[i + 3]);
+            for t in 0..BLOCK {
+                acc[t] += (x0 * r0[t] + x1 * r1[t]) + (x2 * r2[t] + x3 * r3[t]);
+            }
+        }
+        for (i, xi) in x.iter().enumerate().skip(quads) {
+            acc.iter_mut()
+                .zip(row(i))
+                .for_each(|(a, wij)| *a += xi * wij);
         }
         z[j0..j0 + BLOCK].copy_from_slice(&acc);
-        j0 += BLOCK;
     }
-    if j0 < o {
+    if full_blocks < o {
         for (xi, wrow) in x.iter().zip(w.chunks_exact(o)) {
-            z[j0..]
-                .iter_mut()
-                .zip(&wrow[j0..])
-                .for_each(|(zj, wij)| *zj += xi * wij);
+            let tail = z[full_blocks..].iter_mut().zip(&wrow[full_blocks..]);
+            tail.for_each(|(zj, wij)| *zj += xi * wij);
         }
     }
 }
