@@ -30,7 +30,7 @@ type LayerGrads = (Vec<f32>, Vec<f32>);
 fn burn_grads(mlp: &Mlp, x: &[f32], c: &[f32], rows: usize) -> (Vec<LayerGrads>, Vec<f32>) {
     let dev = device().autodiff();
     let sizes = mlp.sizes();
-    let net = Mlp::from_weights(&sizes, mlp.activation(), &mlp.weights(), &dev);
+    let net = Mlp::from_weights(&sizes, mlp.activation(), mlp.weights(), &dev);
     let xt =
         Tensor::<2>::from_data(TensorData::new(x.to_vec(), [rows, sizes[0]]), &dev).require_grad();
     let ct = Tensor::<2>::from_data(
@@ -128,7 +128,7 @@ fn adam_steps_equal_burns_adam() {
     let (rows, x, c) = (12, random(12 * 4, &mut rng), random(12 * 2, &mut rng));
     // burn: three steps of Σ y ⊙ c at lr 1e-2.
     let dev = device().autodiff();
-    let mut net = Mlp::from_weights(&mlp.sizes(), mlp.activation(), &mlp.weights(), &dev);
+    let mut net = Mlp::from_weights(&mlp.sizes(), mlp.activation(), mlp.weights(), &dev);
     let mut opt = AdamConfig::new().init();
     let xt = Tensor::<2>::from_data(TensorData::new(x.clone(), [rows, 4]), &dev);
     let ct = Tensor::<2>::from_data(TensorData::new(c.clone(), [rows, 2]), &dev);

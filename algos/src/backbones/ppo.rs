@@ -452,8 +452,13 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
         };
         let acting = self.model.valid();
         let log_std = log_std_of(&acting)?;
-        let buf = self.collect(&acting, &log_std)?;
-        let next_value = Dense::from_mlp(&acting.critic).forward_one(&self.stepper.next_obs)[0];
+        // The networks on plain buffers for the batch-1 forward passes of the rollout.
+        let (actor, critic) = (
+            Dense::from_mlp(&acting.actor),
+            Dense::from_mlp(&acting.critic),
+        );
+        let buf = self.collect(&actor, &critic, &log_std)?;
+        let next_value = critic.forward_one(&self.stepper.next_obs)[0];
         let adv = gae(
             &buf.rew,
             &buf.val,
@@ -499,7 +504,7 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
     }
 
     /// One rollout of T steps with actions sampled from N(μ(s), exp(log_std)²).
-    fn collect(&mut self, acting: &ActorCritic, log_std: &[f32]) -> Result<Buffer> {
+    fn collect(&mut self, actor: &Dense, critic: &Dense, log_std: &[f32]) -> Result<Buffer> {
         let (t_n, od, ad) = (self.cfg.num_steps, self.obs_dim, self.act_dim);
         let mut b = Buffer {
             obs: Vec::with_capacity(t_n * od),
@@ -513,11 +518,6 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
             ep_r: Vec::new(),
             ep_l: Vec::new(),
         };
-        // The networks on plain buffers for the batch-1 forward passes of every step.
-        let (actor, critic) = (
-            Dense::from_mlp(&acting.actor),
-            Dense::from_mlp(&acting.critic),
-        );
         for t in 0..t_n {
             self.global_step += 1;
             let obs = &self.stepper.next_obs;

@@ -471,10 +471,11 @@ pub fn train(
             since = 0;
         }
     }
+    let generator = generator.valid();
     Ok((
         Reconstructor {
-            fast: Dense::from_mlp(&generator.valid()),
-            generator: generator.valid(),
+            fast: Dense::from_mlp(&generator),
+            generator,
             generator_config: g_cfg,
             in_mean,
             in_std,

@@ -149,7 +149,7 @@ pub fn load_mlp(path: &Path, kind: &str, expected: &MlpConfig, device: &Device) 
             (w, b)
         })
         .collect();
-    let mlp = Mlp::from_weights(&expected.sizes, expected.activation, &layers, device);
+    let mlp = Mlp::from_weights(&expected.sizes, expected.activation, layers, device);
     Ok(mlp)
 }
 

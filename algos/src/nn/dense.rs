@@ -100,7 +100,7 @@ impl Dense {
     pub fn to_mlp(&self, device: &Device) -> Mlp {
         let layers: Vec<(Vec<f32>, Vec<f32>)> =
             self.w.iter().cloned().zip(self.b.iter().cloned()).collect();
-        Mlp::from_weights(&self.sizes, self.activation, &layers, device)
+        Mlp::from_weights(&self.sizes, self.activation, layers, device)
     }
     /// Zeros of this network's shapes (a gradient accumulator).
     pub fn zeros_like(&self) -> Dense {

@@ -90,7 +90,7 @@ impl MlpConfig {
                 (w, b)
             })
             .collect::<Vec<_>>();
-        Mlp::from_weights(&self.sizes, self.activation, &layers, device)
+        Mlp::from_weights(&self.sizes, self.activation, layers, device)
     }
 }
 
@@ -155,12 +155,12 @@ impl Mlp {
     pub fn from_weights(
         sizes: &[usize],
         activation: Activation,
-        layers: &[(Vec<f32>, Vec<f32>)],
+        layers: Vec<(Vec<f32>, Vec<f32>)>,
         device: &Device,
     ) -> Mlp {
         assert_eq!(layers.len() + 1, sizes.len(), "one (W, b) per layer");
         let layers = layers
-            .iter()
+            .into_iter()
             .zip(sizes.windows(2))
             .map(|((w, b), io)| {
                 let (i, o) = (io[0], io[1]);
@@ -169,12 +169,10 @@ impl Mlp {
                     "weights of an {i}→{o} layer"
                 );
                 let mut layer = LinearConfig::new(i, o).init(device);
-                layer.weight = Param::from_tensor(Tensor::<2>::from_data(
-                    TensorData::new(w.clone(), [i, o]),
-                    device,
-                ));
+                layer.weight =
+                    Param::from_tensor(Tensor::<2>::from_data(TensorData::new(w, [i, o]), device));
                 layer.bias = Some(Param::from_tensor(Tensor::<1>::from_data(
-                    TensorData::new(b.clone(), [o]),
+                    TensorData::new(b, [o]),
                     device,
                 )));
                 layer
