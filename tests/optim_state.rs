@@ -100,3 +100,50 @@ fn a_resumed_optimiser_takes_the_same_steps() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The plain-buffer engine's Adam ([`serl_algos::nn::save_adam`]): saved after three steps and
+/// loaded back, it takes bit for bit the steps of the optimiser never saved; a file for other
+/// shapes or of another kind is refused.
+#[test]
+fn a_resumed_dense_adam_takes_the_same_steps() {
+    use serl_algos::nn::{Adam, Dense, load_adam, save_adam};
+    let mlp = MlpConfig::new(vec![4, 8, 1], Activation::Tanh)
+        .init(&device(), &mut StdRng::seed_from_u64(2));
+    let mut net = Dense::from_mlp(&mlp);
+    let mut grads = net.zeros_like();
+    let mut opt = Adam::new(&net);
+    let step = |net: &mut Dense, opt: &mut Adam, grads: &mut Dense, k: usize| {
+        grads.params_mut().enumerate().for_each(|(t, g)| {
+            g.iter_mut()
+                .enumerate()
+                .for_each(|(i, x)| *x = ((i * 5 + t * 3 + k * 7) % 11) as f32 / 11.0 - 0.5)
+        });
+        opt.step(1e-2, net, grads);
+    };
+    for k in 0..3 {
+        step(&mut net, &mut opt, &mut grads, k);
+    }
+    let dir = std::env::temp_dir().join(format!("serl-adam-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("q.adam");
+    save_adam(&path, "test/q", &opt).unwrap();
+    let lengths: Vec<usize> = net.params().map(Vec::len).collect();
+    let mut resumed = load_adam(&path, "test/q", &lengths).unwrap();
+    let mut net2 = net.clone();
+    let mut fresh = Adam::new(&net);
+    let mut net3 = net.clone();
+    for k in 3..6 {
+        step(&mut net, &mut opt, &mut grads, k);
+        step(&mut net2, &mut resumed, &mut grads, k);
+        step(&mut net3, &mut fresh, &mut grads, k);
+    }
+    assert_eq!(net, net2, "a resumed Adam takes the same steps");
+    assert_ne!(net, net3, "without the saved moments the steps differ");
+    let other = load_adam(&path, "test/other", &lengths)
+        .unwrap_err()
+        .to_string();
+    assert!(other.contains("expected `test/other`"), "{other}");
+    let shapes = load_adam(&path, "test/q", &[1, 2]).unwrap_err().to_string();
+    assert!(shapes.contains("lengths"), "{shapes}");
+    std::fs::remove_dir_all(&dir).ok();
+}

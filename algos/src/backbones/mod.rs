@@ -8,19 +8,22 @@
 //! - [`wocar_ppo`]: Wocar-PPO (Liang et al. 2022), worst-case-aware robust PPO — Lapse's π_0 —
 //!   as an implementation of those hooks;
 //! - [`ppo_log`]: PPO's per-iteration log row (`metrics.csv`, checkpoints);
+//! - [`ppo_loss`]: PPO's minibatch loss and its hand-written gradient (plain buffers);
 //! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021);
 //! - [`train_checkpoint`]: bit-exact resume of interrupted runs: the folder layout, atomic saves and
 //!   the action record, and the [`train_checkpoint::Checkpointable`] trait a trainer implements
 //!   (PPO's loop does).
 //!
 //! The imports run one way (SB3's `OnPolicyAlgorithm` and Tianshou's PPO-on-A2C shape: the base
-//! never imports its extension): `train_checkpoint` and `ppo_log` import no backbone;
-//! `ppo_hooks` imports those two; `ppo` imports `ppo_hooks`, `ppo_log` and `train_checkpoint`;
+//! never imports its extension): `train_checkpoint`, `ppo_log` and `ppo_loss` import no backbone;
+//! `ppo_hooks` imports the first two; `ppo` imports `ppo_hooks`, `ppo_log`, `ppo_loss` and
+//! `train_checkpoint`;
 //! `wocar_ppo` imports `ppo`, `ppo_hooks` and `train_checkpoint`. π_0 training over these backbones (metrics file,
 //! checkpoint folder, backbone choice) is [`crate::pi0`].
 pub mod ppo;
 pub mod ppo_hooks;
 pub mod ppo_log;
+pub mod ppo_loss;
 pub mod td3_bc;
 pub mod train_checkpoint;
 pub mod wocar_ppo;

@@ -14,21 +14,20 @@
 //!   normalisation (running mean/var, as `NormalizeObservation`) with clipping to ±10 →
 //!   `NormalizeReward(γ)` with clipping to ±10. The observation statistics travel with the policy.
 //!
-//! Two differences from CleanRL, both stated: burn clips the gradient norm per parameter tensor,
-//! CleanRL over all parameters jointly; and an episode's end, terminated or truncated, stops
-//! bootstrapping in GAE as in CleanRL (`next_done`).
+//! Learning runs on the plain-buffer engine ([`crate::nn::dense`]) with the loss and hand-written
+//! gradients of [`super::ppo_loss`]; the gradient norm is clipped over all parameters jointly, as
+//! CleanRL's `clip_grad_norm_` (burn's clipping, used before, clips each tensor on its own). An
+//! episode's end, terminated or truncated, stops bootstrapping in GAE as in CleanRL (`next_done`).
 use super::ppo_hooks::{Minibatch, PlainPpo, PpoHooks, Rollout};
 pub use super::ppo_log::PpoLogRow;
+pub use super::ppo_loss::ActorCritic;
+use super::ppo_loss::{LN_2PI, LossBatch, LossCoefficients, LossTapes, loss_and_gradients};
 use super::train_checkpoint::{self, Checkpointable, RngState, Saved, SavedParts, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::{
-    Activation, Dense, Mlp, MlpConfig, device, load_mlp, load_optimizer, load_policy_dir, save_mlp,
-    save_optimizer, save_policy_dir,
+    Activation, Adam, Dense, Mlp, MlpConfig, clip_grad_norm, device, load_adam, load_mlp,
+    load_policy_dir, save_adam, save_mlp, save_policy_dir,
 };
-use burn::grad_clipping::GradientClippingConfig;
-use burn::module::{Module, Param, ParamId};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -39,12 +38,11 @@ use serl_envs::wrappers::{ClipAction, NormalizeReward, RecordEpisodeStatistics, 
 use serl_envs::{Action, Env, Kwargs};
 use std::path::Path;
 
-const LN_2PI: f32 = 1.837_877_1;
 const POLICY_FORMAT: &str = "serl-bench/ppo-policy/1";
 /// What the checkpoint files hold (checked on load).
 const ACTOR_KIND: &str = "ppo/actor_mean";
 const CRITIC_KIND: &str = "ppo/critic";
-const MODEL_KIND: &str = "ppo/actor_critic";
+const MODEL_KIND: &str = "ppo/actor_critic/adam";
 
 /// PPO's settings; the defaults are CleanRL's for MuJoCo.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -90,42 +88,6 @@ impl Default for PpoConfig {
             reward_clip: 10.0,
             seed: 1,
         }
-    }
-}
-
-/// Actor mean, critic and the state-independent log-std, trained together by one optimiser.
-#[derive(Module, Debug)]
-pub struct ActorCritic {
-    pub actor: Mlp,
-    pub critic: Mlp,
-    pub log_std: Param<Tensor<1>>,
-}
-
-impl ActorCritic {
-    /// Parameter ids in the order of [`with_param_ids`](Self::with_param_ids): actor, critic,
-    /// log-std (the order a saved optimiser state lists them in).
-    pub fn param_ids(&self) -> Vec<u64> {
-        let mut v = self.actor.param_ids();
-        v.extend(self.critic.param_ids());
-        v.push(self.log_std.id.val());
-        v
-    }
-    /// The same model with the parameter ids of a saved optimiser state.
-    pub fn with_param_ids(self, ids: &[u64]) -> Result<ActorCritic> {
-        let (na, nc) = (self.actor.param_ids().len(), self.critic.param_ids().len());
-        if ids.len() != na + nc + 1 {
-            return Err(AlgoError::Invalid(format!(
-                "{} parameter ids for an actor-critic with {} parameters",
-                ids.len(),
-                na + nc + 1
-            )));
-        }
-        let log_std = self.log_std.val();
-        Ok(ActorCritic {
-            actor: self.actor.with_param_ids(&ids[..na])?,
-            critic: self.critic.with_param_ids(&ids[na..na + nc])?,
-            log_std: Param::initialized(ParamId::from(ids[na + nc]), log_std),
-        })
     }
 }
 
@@ -224,10 +186,6 @@ pub(crate) fn standardize(mut v: Vec<f32>) -> Vec<f32> {
     let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f32>() / (b - 1.0).max(1.0)).sqrt();
     v.iter_mut().for_each(|x| *x = (*x - m) / (sd + 1e-8));
     v
-}
-
-fn t2(v: Vec<f32>, rows: usize, cols: usize, d: &Device) -> Tensor<2> {
-    Tensor::from_data(TensorData::new(v, [rows, cols]), d)
 }
 
 /// Generalised advantage estimation (Schulman et al. 2016, Eq. 16) over one rollout, CleanRL's
@@ -342,11 +300,14 @@ fn check_config(cfg: &PpoConfig) -> Result<()> {
     Ok(())
 }
 
-fn new_optimizer(cfg: &PpoConfig) -> ModuleOptimizer {
-    AdamConfig::new()
-        .with_epsilon(1e-5)
-        .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.max_grad_norm)))
-        .init()
+/// The loss's coefficients of `cfg`.
+fn coefficients(cfg: &PpoConfig) -> LossCoefficients {
+    LossCoefficients {
+        clip_coef: cfg.clip_coef,
+        clip_vloss: cfg.clip_vloss,
+        ent_coef: cfg.ent_coef,
+        vf_coef: cfg.vf_coef,
+    }
 }
 
 /// One rollout of T steps (rows), as the update reads it.
@@ -376,7 +337,11 @@ struct Trainer<'a, H> {
     /// because its position can be saved and restored.
     rng: ChaCha12Rng,
     model: ActorCritic,
-    opt: ModuleOptimizer,
+    /// Adam (ε 1e-5) over every parameter of `model`, with its gradient buffers and the forward
+    /// passes' records.
+    opt: Adam,
+    grads: ActorCritic,
+    tapes: LossTapes,
     hooks: H,
     actor_cfg: MlpConfig,
     critic_cfg: MlpConfig,
@@ -387,7 +352,6 @@ struct Trainer<'a, H> {
     iterations: usize,
     global_step: usize,
     log: Vec<PpoLogRow>,
-    train_dev: Device,
 }
 
 impl<'a, H: PpoHooks> Trainer<'a, H> {
@@ -401,12 +365,12 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
         let obs_dim = stepper.env.observation_space().flat_dim();
         let act_dim = stepper.env.action_space().flat_dim();
         let mut rng = ChaCha12Rng::seed_from_u64(cfg.seed);
-        let train_dev = device().autodiff();
         let (actor_cfg, critic_cfg) = nets(obs_dim, act_dim, &cfg.hidden);
+        let dev = device();
         let model = ActorCritic {
-            actor: actor_cfg.init_with(&train_dev, &mut rng),
-            critic: critic_cfg.init_with(&train_dev, &mut rng),
-            log_std: Param::from_tensor(Tensor::zeros([act_dim], &train_dev)),
+            actor: Dense::from_mlp(&actor_cfg.init_with(&dev, &mut rng)),
+            critic: Dense::from_mlp(&critic_cfg.init_with(&dev, &mut rng)),
+            log_std: vec![0.0; act_dim],
         };
         let hooks = make_hooks(obs_dim, act_dim, &mut rng);
         // The extension's settings keep the key "wocar" they had when Wocar-PPO was the only
@@ -422,8 +386,10 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
             fingerprint,
             stepper,
             rng,
+            opt: new_adam(&model),
+            grads: model.zeros_like(),
+            tapes: LossTapes::default(),
             model,
-            opt: new_optimizer(cfg),
             hooks,
             actor_cfg,
             critic_cfg,
@@ -433,7 +399,6 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
             iterations: cfg.total_steps / cfg.num_steps,
             global_step: 0,
             log: Vec::new(),
-            train_dev,
         })
     }
 
@@ -450,13 +415,8 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
         } else {
             cfg.learning_rate
         };
-        let acting = self.model.valid();
-        let log_std = log_std_of(&acting)?;
-        // The networks on plain buffers for the batch-1 forward passes of the rollout.
-        let (actor, critic) = (
-            Dense::from_mlp(&acting.actor),
-            Dense::from_mlp(&acting.critic),
-        );
+        let (actor, critic) = (self.model.actor.clone(), self.model.critic.clone());
+        let log_std = self.model.log_std.clone();
         let buf = self.collect(&actor, &critic, &log_std)?;
         let next_value = critic.forward_one(&self.stepper.next_obs)[0];
         let adv = gae(
@@ -475,7 +435,7 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
             rewards: &buf.rew,
             next_obs: &buf.next_obs,
             terminated: &buf.term,
-            actor: &acting.actor,
+            actor: &actor,
             log_std: &log_std,
             iteration: it,
             iterations: self.iterations,
@@ -549,9 +509,9 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
         Ok(b)
     }
 
-    /// `update_epochs` passes over the rollout in shuffled minibatches, one Adam step each;
-    /// returns the summed diagnostics (value, policy loss, entropy, approx. KL, clip fraction)
-    /// and the number of minibatches.
+    /// `update_epochs` passes over the rollout in shuffled minibatches, one Adam step each (the
+    /// gradient's joint norm clipped to `max_grad_norm` first); returns the summed diagnostics
+    /// (value, policy loss, entropy, approx. KL, clip fraction) and the number of minibatches.
     fn update(mut self, buf: &Buffer, adv: &[f32], ret: &[f32], lr: f64) -> (Self, [f32; 5], f32) {
         // Learning only: the rollouts' physics keeps the default float mode.
         let _ftz = crate::nn::dense::FlushSubnormals::new();
@@ -562,102 +522,75 @@ impl<'a, H: PpoHooks> Trainer<'a, H> {
         for _ in 0..self.cfg.update_epochs {
             idx.shuffle(&mut self.rng);
             for chunk in idx.chunks(mb) {
-                let (loss, s) = self.minibatch_loss(buf, adv, ret, chunk);
+                self.grads.params_mut().for_each(|g| g.fill(0.0));
+                let s = self.minibatch(buf, adv, ret, chunk);
                 stats.iter_mut().zip(s).for_each(|(acc, x)| *acc += x);
                 n_stats += 1.0;
-                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
-                self.model = self.opt.step(lr, self.model, grads);
+                clip_grad_norm(self.grads.params_mut(), self.cfg.max_grad_norm);
+                let (params, grads) = (self.model.params_mut(), self.grads.params());
+                self.opt.step_params(lr, params, grads);
             }
         }
         (self, stats, n_stats)
     }
 
-    /// The loss of the minibatch of rows `chunk` — clipped surrogate, (clipped) value loss,
-    /// entropy bonus and the hooks' extra term — and its diagnostics.
-    fn minibatch_loss(
-        &mut self,
-        buf: &Buffer,
-        adv: &[f32],
-        ret: &[f32],
-        chunk: &[usize],
-    ) -> (Tensor<1>, [f32; 5]) {
-        let (cfg, dev, od, ad) = (self.cfg, &self.train_dev, self.obs_dim, self.act_dim);
-        let b = chunk.len();
+    /// The gradient of the minibatch of rows `chunk` into `self.grads` — clipped surrogate,
+    /// (clipped) value loss, entropy bonus ([`super::ppo_loss`]) and the hooks' extra term — and
+    /// its diagnostics.
+    fn minibatch(&mut self, buf: &Buffer, adv: &[f32], ret: &[f32], chunk: &[usize]) -> [f32; 5] {
+        let (od, ad) = (self.obs_dim, self.act_dim);
         let gather = |src: &[f32], w: usize| super::gather_rows(src, w, chunk);
         let obs = gather(&buf.obs, od);
-        let o = t2(obs.clone(), b, od, dev);
-        let a = t2(gather(&buf.act, ad), b, ad, dev);
-        let old_lp = t2(gather(&buf.logp, 1), b, 1, dev);
-        let mb = Minibatch {
+        let mut av = standardize(gather(adv, 1));
+        let mut mb = Minibatch {
             rows: chunk,
             obs: &obs,
+            mean: &[],
         };
-        let mut av = standardize(gather(adv, 1));
         self.hooks.shape_advantages(&mb, &mut av);
-        let adv_t = t2(av, b, 1, dev);
-        let ret_t = t2(gather(ret, 1), b, 1, dev);
-        let old_v = t2(gather(&buf.val, 1), b, 1, dev);
-
-        let mean = self.model.actor.forward(o.clone());
-        let log_std = self.model.log_std.val().unsqueeze::<2>();
-        let z = (a - mean) / log_std.clone().exp();
-        let new_lp = (z.clone() * z * (-0.5) - log_std.clone() - 0.5 * LN_2PI).sum_dim(1);
-        let log_ratio = new_lp - old_lp;
-        let ratio = log_ratio.clone().exp();
-        let pg1 = -adv_t.clone() * ratio.clone();
-        let pg2 = -adv_t
-            * ratio
-                .clone()
-                .clamp(1.0 - cfg.clip_coef, 1.0 + cfg.clip_coef);
-        let pg_loss = pg1.max_pair(pg2).mean();
-        let v = self.model.critic.forward(o);
-        let v_loss = if cfg.clip_vloss {
-            let unclipped = (v.clone() - ret_t.clone()).powi_scalar(2);
-            let vc = old_v.clone() + (v - old_v).clamp(-cfg.clip_coef, cfg.clip_coef);
-            let clipped = (vc - ret_t).powi_scalar(2);
-            unclipped.max_pair(clipped).mean() * 0.5
-        } else {
-            (v - ret_t).powi_scalar(2).mean() * 0.5
+        let (act, old_logp) = (gather(&buf.act, ad), gather(&buf.logp, 1));
+        let (returns, old_values) = (gather(ret, 1), gather(&buf.val, 1));
+        let batch = LossBatch {
+            obs: &obs,
+            actions: &act,
+            old_logp: &old_logp,
+            advantages: &av,
+            returns: &returns,
+            old_values: &old_values,
         };
-        let entropy = (log_std + 0.5 + 0.5 * LN_2PI).sum();
-        let mut loss =
-            pg_loss.clone() - entropy.clone() * cfg.ent_coef + v_loss.clone() * cfg.vf_coef;
-        if let Some(extra) = self.hooks.extra_loss(&self.model.actor, &mb) {
-            loss = loss + extra;
-        }
-        // Diagnostics, as CleanRL logs them.
-        let approx_kl = ((ratio.clone() - 1.0) - log_ratio).mean();
-        let clipfrac = (ratio - 1.0)
-            .abs()
-            .greater_elem(cfg.clip_coef)
-            .float()
-            .mean();
-        let mut stats = [0f32; 5];
-        for (k, t) in [v_loss, pg_loss, entropy, approx_kl, clipfrac]
-            .into_iter()
-            .enumerate()
-        {
-            stats[k] = t.into_scalar::<f32>();
-        }
-        (loss, stats)
+        let c = coefficients(self.cfg);
+        let t = loss_and_gradients(&self.model, &batch, &c, &mut self.tapes, &mut self.grads);
+        mb.mean = self.tapes.actor.output();
+        let (actor, grads) = (&self.model.actor, &mut self.grads.actor);
+        self.hooks.extra_loss(actor, &mb, grads);
+        [
+            t.value_loss,
+            t.policy_loss,
+            t.entropy,
+            t.approx_kl,
+            t.clipfrac,
+        ]
     }
 
     /// The trained policy (actor mean, log-std, observation statistics) and the log.
     fn into_policy(self) -> Result<(PpoPolicy, Vec<PpoLogRow>)> {
-        let acting = self.model.valid();
-        let log_std = log_std_of(&acting)?;
         Ok((
             PpoPolicy {
-                fast: Dense::from_mlp(&acting.actor),
-                actor: acting.actor,
+                actor: self.model.actor.to_mlp(&device()),
+                fast: self.model.actor,
                 actor_config: self.actor_cfg,
-                log_std,
+                log_std: self.model.log_std,
                 obs_rms: self.stepper.obs_rms,
                 obs_clip: self.cfg.obs_clip,
             },
             self.log,
         ))
     }
+}
+
+/// Adam with ε = 1e-5 (CleanRL's) over every parameter of `model`.
+fn new_adam(model: &ActorCritic) -> Adam {
+    Adam::for_params(model.params())
 }
 
 impl<H: PpoHooks> Checkpointable for Trainer<'_, H> {
@@ -672,19 +605,22 @@ impl<H: PpoHooks> Checkpointable for Trainer<'_, H> {
             global_step: self.global_step,
             rng: RngState::of(&self.rng),
             extension_rng: self.hooks.rng_state(),
-            log_std: &log_std_of(&self.model.valid())?,
+            log_std: &self.model.log_std,
             log: self.log.iter().map(PpoLogRow::to_bits).collect(),
             obs_rms: &self.stepper.obs_rms,
         }))
     }
 
     fn write_files(&self, dir: &Path) -> Result<()> {
-        let acting = self.model.valid();
         let (actor, critic) = (&self.actor_cfg, &self.critic_cfg);
-        save_mlp(&dir.join("actor.mlp"), ACTOR_KIND, actor, &acting.actor)?;
-        save_mlp(&dir.join("critic.mlp"), CRITIC_KIND, critic, &acting.critic)?;
-        let ids = self.model.param_ids();
-        save_optimizer(&dir.join("model.optim"), MODEL_KIND, &self.opt, &ids)?;
+        let dev = device();
+        let (a, c) = (
+            self.model.actor.to_mlp(&dev),
+            self.model.critic.to_mlp(&dev),
+        );
+        save_mlp(&dir.join("actor.mlp"), ACTOR_KIND, actor, &a)?;
+        save_mlp(&dir.join("critic.mlp"), CRITIC_KIND, critic, &c)?;
+        save_adam(&dir.join("model.adam"), MODEL_KIND, &self.opt)?;
         self.hooks.write_files(dir)
     }
 
@@ -708,24 +644,22 @@ impl<H: PpoHooks> Checkpointable for Trainer<'_, H> {
         }) else {
             return Err(bad("inconsistent training checkpoint".into()));
         };
-        let dev = &self.train_dev;
-        let loaded = ActorCritic {
-            actor: load_mlp(&dir.join("actor.mlp"), ACTOR_KIND, &self.actor_cfg, dev)?,
-            critic: load_mlp(&dir.join("critic.mlp"), CRITIC_KIND, &self.critic_cfg, dev)?,
-            log_std: Param::from_tensor(Tensor::from_data(
-                TensorData::new(saved_log_std, [act_dim]),
-                dev,
-            )),
+        let dev = device();
+        let load = |file: &str, kind: &str, cfg: &MlpConfig| -> Result<Dense> {
+            Ok(Dense::from_mlp(&load_mlp(
+                &dir.join(file),
+                kind,
+                cfg,
+                &dev,
+            )?))
         };
-        let n_params = loaded.param_ids().len();
-        let (opt, ids) = load_optimizer(
-            &dir.join("model.optim"),
-            MODEL_KIND,
-            new_optimizer(self.cfg),
-            n_params,
-        )?;
-        self.model = loaded.with_param_ids(&ids)?;
-        self.opt = opt;
+        self.model = ActorCritic {
+            actor: load("actor.mlp", ACTOR_KIND, &self.actor_cfg)?,
+            critic: load("critic.mlp", CRITIC_KIND, &self.critic_cfg)?,
+            log_std: saved_log_std,
+        };
+        let lengths: Vec<usize> = self.model.params().map(Vec::len).collect();
+        self.opt = load_adam(&dir.join("model.adam"), MODEL_KIND, &lengths)?;
         self.rng = saved.rng.restore().map_err(bad)?;
         self.hooks.restore(dir, saved.extension_rng.as_ref())?;
         let actions = train_checkpoint::read_actions(ck, saved.global_step * act_dim)?;
@@ -827,15 +761,6 @@ impl Stepper {
             terminal_obs,
         })
     }
-}
-
-fn log_std_of(model: &ActorCritic) -> Result<Vec<f32>> {
-    model
-        .log_std
-        .val()
-        .into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| AlgoError::Invalid(format!("{e:?}")))
 }
 
 /// Mean undiscounted return of `episodes` deterministic episodes (action means), seeds `seed..`.

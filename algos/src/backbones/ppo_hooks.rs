@@ -10,7 +10,9 @@
 //! 2. per minibatch, [`shape_advantages`](PpoHooks::shape_advantages) on the standardised
 //!    advantages Â of the clipped surrogate (Wocar's + κ_wst · norm(Q̲));
 //! 3. per minibatch, [`extra_loss`](PpoHooks::extra_loss), a term added to PPO's loss
-//!    L_clip − c_ent · H + c_v · L_V (Wocar's κ_reg · regulariser);
+//!    L_clip − c_ent · H + c_v · L_V (Wocar's κ_reg · regulariser): the hook adds the term's
+//!    gradient in the actor's parameters itself (the loop runs on [`crate::nn::dense`], whose
+//!    networks backpropagate by hand) and returns its value;
 //! 4. [`log`](PpoHooks::log), the extension's columns of the iteration's log row.
 //!
 //! An extension with state of its own saves and restores it with the loop's training
@@ -18,8 +20,7 @@
 use super::ppo_log::PpoLogRow;
 use super::train_checkpoint::RngState;
 use crate::error::Result;
-use crate::nn::Mlp;
-use burn::tensor::Tensor;
+use crate::nn::Dense;
 use std::path::Path;
 
 /// One rollout as the loop collected it (T steps; rows of PPO's normalised observations).
@@ -32,8 +33,8 @@ pub struct Rollout<'a> {
     pub next_obs: &'a [f32],
     /// 1 where s′ is terminal (a time-limit end is not).
     pub terminated: &'a [f32],
-    /// The policy mean network the rollout was taken with (no autodiff) and its log-std.
-    pub actor: &'a Mlp,
+    /// The policy mean network the rollout was taken with and its log-std.
+    pub actor: &'a Dense,
     pub log_std: &'a [f32],
     /// This iteration (0-based) of `iterations`.
     pub iteration: usize,
@@ -44,10 +45,12 @@ pub struct Rollout<'a> {
     pub num_minibatches: usize,
 }
 
-/// One minibatch of the update: its rollout rows and their observations (rows × obs_dim).
+/// One minibatch of the update: its rollout rows, their observations (rows × obs_dim) and, in
+/// [`PpoHooks::extra_loss`], the current actor's mean at them (rows × act_dim; empty before).
 pub struct Minibatch<'a> {
     pub rows: &'a [usize],
     pub obs: &'a [f32],
+    pub mean: &'a [f32],
 }
 
 /// What an extension adds to PPO's loop (module docs). Every method has a no-op default.
@@ -60,8 +63,14 @@ pub trait PpoHooks {
     fn on_rollout(&mut self, _rollout: &Rollout) {}
     /// Reshapes a minibatch's standardised advantages in place.
     fn shape_advantages(&self, _mb: &Minibatch, _adv: &mut [f32]) {}
-    /// A term added to a minibatch's loss; `actor` is the trained (autodiff) policy mean.
-    fn extra_loss(&mut self, _actor: &Mlp, _mb: &Minibatch) -> Option<Tensor<1>> {
+    /// A term added to a minibatch's loss: adds its gradient in the parameters of `actor` (the
+    /// trained policy mean) into `actor_grads` and returns its value.
+    fn extra_loss(
+        &mut self,
+        _actor: &Dense,
+        _mb: &Minibatch,
+        _actor_grads: &mut Dense,
+    ) -> Option<f32> {
         None
     }
     /// Fills the extension's columns of the iteration's row (`minibatches`: updates taken).

@@ -10,8 +10,8 @@
 //!   step, the log rows so far, the log-std, and the positions of the random streams (ChaCha12:
 //!   seed, stream, word position — the generator `StdRng` wraps, so the numbers are those of an
 //!   uninterrupted run);
-//! - `actor.mlp`, `critic.mlp`, `model.optim` (Adam's moments, [`crate::nn::optim_state`]);
-//! - Wocar-PPO only: `wocar_q.mlp`, `wocar_q_target.mlp`, `wocar_q.optim`.
+//! - `actor.mlp`, `critic.mlp`, `model.adam` (Adam's moments, [`crate::nn::optim_state`]);
+//! - Wocar-PPO only: `wocar_q.mlp`, `wocar_q_target.mlp`, `wocar_q.adam`.
 //!
 //! The environment's state — physics, the reset generator, the episode statistics, the reward
 //! normaliser and the observation statistics — is not serialised: `dir/actions.f32` holds every
@@ -53,7 +53,9 @@ impl TrainCheckpoint {
     }
 }
 
-pub(crate) const FORMAT: &str = "serl-bench/ppo-train-checkpoint/1";
+/// Version 2: the networks learn on [`crate::nn::dense`] and Adam's state is `model.adam`
+/// ([`crate::nn::optim_state::save_adam`]); a version-1 checkpoint (burn's `model.optim`) is refused.
+pub(crate) const FORMAT: &str = "serl-bench/ppo-train-checkpoint/2";
 
 /// The position of a ChaCha12 stream.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -36,10 +36,8 @@ use super::ppo_hooks::{Minibatch, PpoHooks, Rollout};
 use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::{
-    Activation, Mlp, MlpConfig, device, load_mlp, load_optimizer, save_mlp, save_optimizer,
+    Activation, Adam, Dense, Mlp, MlpConfig, Tape, device, load_adam, load_mlp, save_adam, save_mlp,
 };
-use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -340,12 +338,16 @@ pub struct QBatch<'a> {
     pub terminated: &'a [f32],
 }
 
-/// Wocar's state inside a PPO run: the worst-case Q̲, its target and optimiser.
+/// Wocar's state inside a PPO run: the worst-case Q̲, its target and optimiser. Q̲ learns on the
+/// plain-buffer engine ([`crate::nn::dense`]), Adam with ε = 1e-5; the batched searches (worst
+/// action, SGLD states) stay on burn, where one call covers the whole rollout.
 pub struct WocarState {
     pub cfg: WocarConfig,
-    q: Mlp,
-    q_target: Mlp,
-    opt: ModuleOptimizer,
+    q: Dense,
+    q_target: Dense,
+    opt: Adam,
+    grads: Dense,
+    tape: Tape,
     rng: ChaCha12Rng,
     obs_dim: usize,
     act_dim: usize,
@@ -360,18 +362,15 @@ impl WocarState {
         MlpConfig::new(sizes, Activation::Tanh).orthogonal(1.0)
     }
 
-    fn q_optimizer() -> ModuleOptimizer {
-        AdamConfig::new().with_epsilon(1e-5).init()
-    }
-
     pub fn new(cfg: &WocarConfig, obs_dim: usize, act_dim: usize, rng: &mut impl Rng) -> Self {
-        let q = Self::q_config(cfg, obs_dim, act_dim).init_with(&device().autodiff(), rng);
-        let q_target = q.valid();
+        let q = Dense::from_mlp(&Self::q_config(cfg, obs_dim, act_dim).init_with(&device(), rng));
         Self {
             cfg: cfg.clone(),
+            q_target: q.clone(),
+            opt: Adam::new(&q),
+            grads: q.zeros_like(),
+            tape: Tape::default(),
             q,
-            q_target,
-            opt: Self::q_optimizer(),
             rng: ChaCha12Rng::seed_from_u64(rng.random()),
             obs_dim,
             act_dim,
@@ -379,7 +378,7 @@ impl WocarState {
     }
 
     /// The worst-case Q update over one rollout (module docs, point 1); returns the mean loss.
-    /// `actor` is the policy-mean network of the rollout (no autodiff).
+    /// `actor` is the policy-mean network of the rollout.
     pub fn update_q(
         &mut self,
         actor: &Mlp,
@@ -392,7 +391,6 @@ impl WocarState {
         let (od, ad) = (self.obs_dim, self.act_dim);
         let n = batch.rewards.len();
         let plain = device();
-        let train = device().autodiff();
         // Action boxes at every s' (actor fixed during the update).
         let s2_all = t2(batch.next_obs.to_vec(), n, od, &plain);
         let (lb_all, ub_all) = actor.ibp_batch(s2_all.clone() - eps, s2_all.clone() + eps);
@@ -404,7 +402,7 @@ impl WocarState {
         // target moves little within one update, and one search per rollout costs a tenth of
         // the time); every minibatch's target value uses the current target at those actions.
         let (a_w, _) = worst_action_search(
-            &self.q_target,
+            &self.q_target.to_mlp(&plain),
             &s2_all,
             &lb_all,
             &ub_all,
@@ -413,55 +411,70 @@ impl WocarState {
             &mut self.rng,
         );
         let a_w = to_vec(a_w);
+        let _ftz = crate::nn::dense::FlushSubnormals::new();
         for _ in 0..epochs {
             idx.shuffle(&mut self.rng);
             for chunk in idx.chunks(mb) {
-                let b = chunk.len();
-                let gather = |src: &[f32], w: usize| super::gather_rows(src, w, chunk);
-                let s2 = t2(gather(batch.next_obs, od), b, od, &plain);
-                let q_w = to_vec(q_of(
-                    &self.q_target,
-                    &s2,
-                    &t2(gather(&a_w, ad), b, ad, &plain),
-                ));
-                let r = gather(batch.rewards, 1);
-                let term = gather(batch.terminated, 1);
-                let y: Vec<f32> = (0..b)
-                    .map(|i| r[i] + gamma * (1.0 - term[i]) * q_w[i])
+                let s2a = rows_with_actions(batch.next_obs, od, &a_w, ad, chunk);
+                let q_w = self.q_target.forward(&s2a, chunk.len());
+                let y: Vec<f32> = chunk
+                    .iter()
+                    .zip(&q_w)
+                    .map(|(&i, q)| batch.rewards[i] + gamma * (1.0 - batch.terminated[i]) * q)
                     .collect();
-                let s = t2(gather(batch.obs, od), b, od, &train);
-                let a = t2(gather(batch.actions, ad), b, ad, &train);
-                let pred = q_of(&self.q, &s, &a);
-                let loss = (pred - t2(y, b, 1, &train)).powi_scalar(2).mean();
-                total += loss.clone().into_scalar::<f32>();
+                let sa = rows_with_actions(batch.obs, od, batch.actions, ad, chunk);
+                total += self.q_step(&sa, &y);
                 count += 1.0;
-                let grads = GradientsParams::from_grads(loss.backward(), &self.q);
-                self.q = self
-                    .opt
-                    .step(self.cfg.q_learning_rate, self.q.clone(), grads);
-                self.q_target.polyak_from(&self.q.valid(), self.cfg.q_tau);
+                self.q_target.polyak_from(&self.q, self.cfg.q_tau);
             }
         }
         total / count.max(1.0)
+    }
+
+    /// One Adam step of Q̲ on the mean squared error to `y` at the rows `sa` (s ⊕ a); returns the
+    /// loss before the step.
+    fn q_step(&mut self, sa: &[f32], y: &[f32]) -> f32 {
+        let b = y.len();
+        self.q.forward_tape(sa, b, &mut self.tape);
+        let pred = self.tape.output();
+        let loss = pred
+            .iter()
+            .zip(y)
+            .map(|(p, t)| (p - t) * (p - t))
+            .sum::<f32>()
+            / b as f32;
+        let dy: Vec<f32> = pred
+            .iter()
+            .zip(y)
+            .map(|(p, t)| 2.0 * (p - t) / b as f32)
+            .collect();
+        crate::nn::dense::zero(&mut self.grads);
+        self.q
+            .backward(&self.tape, &dy, Some(&mut self.grads), false);
+        self.opt
+            .step(self.cfg.q_learning_rate, &mut self.q, &self.grads);
+        loss
     }
 
     /// Writes Q̲, its target and Adam's state into `dir` (a training checkpoint,
     /// [`super::train_checkpoint`]).
     fn save_state(&self, dir: &Path) -> Result<()> {
         let qc = Self::q_config(&self.cfg, self.obs_dim, self.act_dim);
-        save_mlp(&dir.join("wocar_q.mlp"), "wocar/q", &qc, &self.q.valid())?;
+        let dev = device();
+        save_mlp(
+            &dir.join("wocar_q.mlp"),
+            "wocar/q",
+            &qc,
+            &self.q.to_mlp(&dev),
+        )?;
+        let target = self.q_target.to_mlp(&dev);
         save_mlp(
             &dir.join("wocar_q_target.mlp"),
             "wocar/q_target",
             &qc,
-            &self.q_target,
+            &target,
         )?;
-        save_optimizer(
-            &dir.join("wocar_q.optim"),
-            "wocar/q",
-            &self.opt,
-            &self.q.param_ids(),
-        )
+        save_adam(&dir.join("wocar_q.adam"), "wocar/q/adam", &self.opt)
     }
 
     /// The state [`save_state`](Self::save_state) wrote.
@@ -473,28 +486,24 @@ impl WocarState {
         rng: &RngState,
     ) -> Result<Self> {
         let qc = Self::q_config(cfg, obs_dim, act_dim);
-        let q = load_mlp(
-            &dir.join("wocar_q.mlp"),
-            "wocar/q",
-            &qc,
-            &device().autodiff(),
-        )?;
-        let (opt, ids) = load_optimizer(
-            &dir.join("wocar_q.optim"),
-            "wocar/q",
-            Self::q_optimizer(),
-            q.param_ids().len(),
-        )?;
+        let dev = device();
+        let load = |file: &str, kind: &str| -> Result<Dense> {
+            Ok(Dense::from_mlp(&load_mlp(
+                &dir.join(file),
+                kind,
+                &qc,
+                &dev,
+            )?))
+        };
+        let q = load("wocar_q.mlp", "wocar/q")?;
+        let lengths: Vec<usize> = q.params().map(Vec::len).collect();
         Ok(Self {
             cfg: cfg.clone(),
-            q: q.with_param_ids(&ids)?,
-            q_target: load_mlp(
-                &dir.join("wocar_q_target.mlp"),
-                "wocar/q_target",
-                &qc,
-                &device(),
-            )?,
-            opt,
+            q_target: load("wocar_q_target.mlp", "wocar/q_target")?,
+            opt: load_adam(&dir.join("wocar_q.adam"), "wocar/q/adam", &lengths)?,
+            grads: q.zeros_like(),
+            tape: Tape::default(),
+            q,
             rng: rng.restore().map_err(|m| AlgoError::Checkpoint {
                 path: dir.display().to_string(),
                 message: m,
@@ -507,17 +516,14 @@ impl WocarState {
     /// Q̲_targ(s, a) for every row of the rollout.
     pub fn q_values(&self, obs: &[f32], actions: &[f32]) -> Vec<f32> {
         let n = obs.len() / self.obs_dim;
-        let d = device();
-        to_vec(q_of(
-            &self.q_target,
-            &t2(obs.to_vec(), n, self.obs_dim, &d),
-            &t2(actions.to_vec(), n, self.act_dim, &d),
-        ))
+        let all: Vec<usize> = (0..n).collect();
+        let sa = rows_with_actions(obs, self.obs_dim, actions, self.act_dim, &all);
+        self.q_target.forward(&sa, n)
     }
 
     /// The regulariser's adversarial states ŝ for every rollout state (module docs, point 3),
-    /// found once per rollout against the rollout's actor (`actor` without
-    /// autodiff, `log_std` its log-std values) in one batched pass; returns ŝ as rows.
+    /// found once per rollout against the rollout's actor (`log_std` its log-std values) in one
+    /// batched pass; returns ŝ as rows.
     pub fn adversarial_states(
         &mut self,
         actor: &Mlp,
@@ -538,26 +544,50 @@ impl WocarState {
             &mut self.rng,
         ))
     }
+}
 
-    /// κ_reg's term for a minibatch: mean Σ_j ((μ_j(ŝ) − μ_j(s)) / σ_j)², μ(s) and σ detached, `actor`
-    /// the trained (autodiff) actor.
-    pub fn regulariser(
-        &self,
-        actor: &Mlp,
-        obs: &[f32],
-        adv_obs: &[f32],
-        log_std: &[f32],
-    ) -> Tensor<1> {
-        let (od, ad) = (self.obs_dim, self.act_dim);
-        let b = obs.len() / od;
-        let train = device().autodiff();
-        let inv_var: Vec<f32> = log_std.iter().map(|l| (-2.0 * l).exp()).collect();
-        let mu0 = actor.forward(t2(obs.to_vec(), b, od, &train)).detach();
-        let diff = actor.forward(t2(adv_obs.to_vec(), b, od, &train)) - mu0;
-        (diff.powi_scalar(2) * t2(inv_var, 1, ad, &train))
-            .sum_dim(1)
-            .mean()
+/// Rows `rows` of `obs` (`od` wide), each followed by the same row of `actions` (`ad` wide): the
+/// input s ⊕ a of Q̲.
+fn rows_with_actions(
+    obs: &[f32],
+    od: usize,
+    actions: &[f32],
+    ad: usize,
+    rows: &[usize],
+) -> Vec<f32> {
+    let mut out = Vec::with_capacity(rows.len() * (od + ad));
+    for &i in rows {
+        out.extend_from_slice(&obs[i * od..(i + 1) * od]);
+        out.extend_from_slice(&actions[i * ad..(i + 1) * ad]);
     }
+    out
+}
+
+/// κ_reg's term for a minibatch, mean_i Σ_j ((μ_j(ŝ_i) − μ_j(s_i)) / σ_j)² with μ(s) (`mean`) and σ
+/// detached: adds its gradient in `actor`'s parameters, scaled by `weight`, into `grads` and
+/// returns the unweighted value. ∂/∂μ(ŝ_i) = 2 (μ(ŝ_i) − μ(s_i)) / σ² / B.
+pub fn regulariser(
+    actor: &Dense,
+    mean: &[f32],
+    adv_obs: &[f32],
+    log_std: &[f32],
+    weight: f32,
+    grads: &mut Dense,
+) -> f32 {
+    let ad = log_std.len();
+    let b = mean.len() / ad;
+    let inv_var: Vec<f32> = log_std.iter().map(|l| (-2.0 * l).exp()).collect();
+    let mut tape = Tape::default();
+    actor.forward_tape(adv_obs, b, &mut tape);
+    let mut value = 0f32;
+    let mut dy = vec![0f32; b * ad];
+    for (k, (m_hat, m)) in tape.output().iter().zip(mean).enumerate() {
+        let (d, iv) = (m_hat - m, inv_var[k % ad]);
+        value += d * d * iv;
+        dy[k] = weight * 2.0 * d * iv / b as f32;
+    }
+    actor.backward(&tape, &dy, Some(grads), false);
+    value / b as f32
 }
 
 /// Wocar-PPO as hooks of PPO's loop (module docs, points 1–3): the worst-case Q̲ and what the
@@ -610,8 +640,9 @@ impl PpoHooks for WocarHooks {
             next_obs: r.next_obs,
             terminated: r.terminated,
         };
+        let actor = r.actor.to_mlp(&device());
         self.worst_q_loss = self.state.update_q(
-            r.actor,
+            &actor,
             &batch,
             self.eps,
             r.gamma,
@@ -624,7 +655,7 @@ impl PpoHooks for WocarHooks {
             self.log_std = r.log_std.to_vec();
             self.adv_obs = self
                 .state
-                .adversarial_states(r.actor, r.obs, &self.log_std, self.eps);
+                .adversarial_states(&actor, r.obs, &self.log_std, self.eps);
         }
     }
 
@@ -637,9 +668,8 @@ impl PpoHooks for WocarHooks {
     }
 
     /// Point 3: κ_reg · the regulariser at the minibatch's states (none while ε = 0).
-    fn extra_loss(&mut self, actor: &Mlp, mb: &Minibatch) -> Option<Tensor<1>> {
-        let active = self.eps > 0.0;
-        if !active {
+    fn extra_loss(&mut self, actor: &Dense, mb: &Minibatch, grads: &mut Dense) -> Option<f32> {
+        if self.eps <= 0.0 {
             return None;
         }
         let od = self.state.obs_dim;
@@ -648,11 +678,10 @@ impl PpoHooks for WocarHooks {
             .iter()
             .flat_map(|&i| self.adv_obs[i * od..(i + 1) * od].iter().copied())
             .collect();
-        let reg = self
-            .state
-            .regulariser(actor, mb.obs, &adv_obs, &self.log_std);
-        self.reg_sum += reg.clone().into_scalar::<f32>();
-        Some(reg * self.state.cfg.kappa_reg)
+        let kappa_reg = self.state.cfg.kappa_reg;
+        let reg = regulariser(actor, mb.mean, &adv_obs, &self.log_std, kappa_reg, grads);
+        self.reg_sum += reg;
+        Some(reg * kappa_reg)
     }
 
     fn log(&self, row: &mut PpoLogRow, minibatches: f32) {

@@ -42,13 +42,29 @@ pub(crate) fn read_framed<'a>(
     Ok((header, &bytes[12 + hlen..]))
 }
 
-/// Writes `mlp` (built from `config`) as `kind`. Written to a temporary file first, then renamed,
-/// so an interrupted save never leaves a half-written checkpoint behind.
-pub fn save_mlp(path: &Path, kind: &str, config: &MlpConfig, mlp: &Mlp) -> Result<()> {
+/// Writes a framed file (see [`read_framed`]): `magic`, the header's length, `header`, `body`, to a
+/// temporary file first, then renamed, so an interrupted save never leaves half a file behind.
+pub(crate) fn write_framed(path: &Path, magic: &[u8; 8], header: &[u8], body: &[u8]) -> Result<()> {
     let err = |e: std::io::Error| AlgoError::Checkpoint {
         path: path.display().to_string(),
         message: e.to_string(),
     };
+    let tmp = path.with_extension("partial");
+    {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(err)?);
+        f.write_all(magic).map_err(err)?;
+        f.write_all(&(header.len() as u32).to_le_bytes())
+            .map_err(err)?;
+        f.write_all(header).map_err(err)?;
+        f.write_all(body).map_err(err)?;
+        f.flush().map_err(err)?;
+    }
+    std::fs::rename(&tmp, path).map_err(err)
+}
+
+/// Writes `mlp` (built from `config`) as `kind`. Written to a temporary file first, then renamed,
+/// so an interrupted save never leaves a half-written checkpoint behind.
+pub fn save_mlp(path: &Path, kind: &str, config: &MlpConfig, mlp: &Mlp) -> Result<()> {
     let weights = mlp.weights();
     let sizes = mlp.sizes();
     let shapes: Vec<[usize; 2]> = sizes.windows(2).map(|w| [w[0], w[1]]).collect();
@@ -59,21 +75,12 @@ pub fn save_mlp(path: &Path, kind: &str, config: &MlpConfig, mlp: &Mlp) -> Resul
         shapes,
     };
     let json = serde_json::to_vec(&header).expect("header serialises");
-    let tmp = path.with_extension("partial");
-    {
-        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(err)?);
-        f.write_all(MAGIC).map_err(err)?;
-        f.write_all(&(json.len() as u32).to_le_bytes())
-            .map_err(err)?;
-        f.write_all(&json).map_err(err)?;
-        for (w, b) in &weights {
-            for v in w.iter().chain(b) {
-                f.write_all(&v.to_le_bytes()).map_err(err)?;
-            }
-        }
-        f.flush().map_err(err)?;
-    }
-    std::fs::rename(&tmp, path).map_err(err)
+    let body: Vec<u8> = weights
+        .iter()
+        .flat_map(|(w, b)| w.iter().chain(b))
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    write_framed(path, MAGIC, &json, &body)
 }
 
 /// Reads a checkpoint written by [`save_mlp`], refusing one whose version, kind or shapes differ

@@ -357,33 +357,58 @@ pub struct Adam {
     pub beta_1: f32,
     pub beta_2: f32,
     pub epsilon: f32,
-    time: i32,
-    m: Dense,
-    v: Dense,
+    pub(crate) time: i32,
+    /// First and second moments, one buffer per parameter tensor, in the order stepped.
+    pub(crate) m: Vec<Vec<f32>>,
+    pub(crate) v: Vec<Vec<f32>>,
 }
 
 impl Adam {
     /// An optimiser for `net`'s parameters with burn's defaults.
     pub fn new(net: &Dense) -> Adam {
+        Adam::for_params(net.params())
+    }
+    /// An optimiser for any list of parameter tensors (several networks stepped as one, say),
+    /// with burn's defaults. Adam is elementwise, so this is one optimiser over all of them.
+    pub fn for_params<'a>(params: impl Iterator<Item = &'a Vec<f32>>) -> Adam {
+        let m: Vec<Vec<f32>> = params.map(|p| vec![0.0; p.len()]).collect();
         Adam {
             beta_1: 0.9,
             beta_2: 0.999,
             epsilon: 1e-5,
             time: 0,
-            m: net.zeros_like(),
-            v: net.zeros_like(),
+            v: m.clone(),
+            m,
         }
+    }
+    /// The length of every parameter tensor this optimiser steps.
+    pub fn lengths(&self) -> Vec<usize> {
+        self.m.iter().map(Vec::len).collect()
     }
     /// One step of `net` along `grads` with learning rate `lr`.
     pub fn step(&mut self, lr: f64, net: &mut Dense, grads: &Dense) {
+        self.step_params(lr, net.params_mut(), grads.params());
+    }
+    /// One step of the parameter tensors `params` along `grads` (same order and lengths as at
+    /// construction).
+    pub fn step_params<'a>(
+        &mut self,
+        lr: f64,
+        params: impl Iterator<Item = &'a mut Vec<f32>>,
+        grads: impl Iterator<Item = &'a Vec<f32>>,
+    ) {
         self.time += 1;
         let (b1, b2) = (self.beta_1, self.beta_2);
         let bc2_sqrt = (1.0 - b2.powi(self.time)).sqrt();
         let c = bc2_sqrt / (1.0 - b1.powi(self.time));
         let eps = self.epsilon * bc2_sqrt;
         let lr = lr as f32;
-        let moments = self.m.params_mut().zip(self.v.params_mut());
-        for ((p, g), (m, v)) in net.params_mut().zip(grads.params()).zip(moments) {
+        let moments = self.m.iter_mut().zip(self.v.iter_mut());
+        for ((p, g), (m, v)) in params.zip(grads).zip(moments) {
+            assert!(
+                p.len() == m.len() && g.len() == m.len(),
+                "Adam: parameter sizes"
+            );
             for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
                 *m = *m * b1 + g * (1.0 - b1);
                 *v = *v * b2 + g * g * (1.0 - b2);
@@ -391,6 +416,25 @@ impl Adam {
             }
         }
     }
+}
+
+/// Scales gradients so that their joint L2 norm is at most `max_norm` — PyTorch's
+/// `clip_grad_norm_` as CleanRL calls it: ‖g‖ over every tensor together, and g ← g · max_norm /
+/// (‖g‖ + 1e-6) when that factor is below 1. Returns the norm before clipping.
+pub fn clip_grad_norm<'a>(grads: impl Iterator<Item = &'a mut Vec<f32>>, max_norm: f32) -> f32 {
+    let grads: Vec<&mut Vec<f32>> = grads.collect();
+    let total = grads
+        .iter()
+        .map(|g| g.iter().map(|x| x * x).sum::<f32>())
+        .sum::<f32>()
+        .sqrt();
+    let coef = max_norm / (total + 1e-6);
+    if coef < 1.0 {
+        grads
+            .into_iter()
+            .for_each(|g| g.iter_mut().for_each(|x| *x *= coef));
+    }
+    total
 }
 
 /// Sets every value of `grads` to zero (before the next accumulation).

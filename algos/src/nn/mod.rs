@@ -6,7 +6,8 @@
 //! - [`ibp`]: interval bound propagation through Linear/ReLU/Tanh layers (Gowal et al. 2018), used
 //!   by Wocar-PPO and RADIAL;
 //! - [`checkpoint`]: save/load of MLP weights, stamped with a format version and the shapes expected;
-//! - [`optim_state`]: save/load of optimiser states (burn records behind a versioned header).
+//! - [`optim_state`]: save/load of optimiser states (burn records, and the plain-buffer engine's
+//!   Adam, behind a versioned header).
 pub mod checkpoint;
 pub mod dense;
 pub mod ibp;
@@ -14,10 +15,10 @@ pub mod mlp;
 pub mod optim_state;
 
 pub use checkpoint::{PolicyDir, load_mlp, load_policy_dir, save_mlp, save_policy_dir};
-pub use dense::{Adam, Dense, Tape};
+pub use dense::{Adam, Dense, Tape, clip_grad_norm};
 pub use ibp::{Bounds, ibp_bounds};
 pub use mlp::{Activation, Init, Mlp, MlpConfig};
-pub use optim_state::{load_optimizer, save_optimizer};
+pub use optim_state::{load_adam, load_optimizer, save_adam, save_optimizer};
 
 /// The CPU device (burn's flex backend). Learning uses `device().autodiff()`.
 pub fn device() -> burn::tensor::Device {
