@@ -1,5 +1,6 @@
 //! `serl-bench report`: the Table 1 style Markdown table (paper §4.2, Table 1) of the normalised
-//! score 100 · (1/N) Σ_n J_n/J_0, mean ± population std over seeds, from hand-made run folders
+//! score 100 · (1/N) Σ_n J_n/J_0, mean ± sample std over seeds (with the paper's Table 1 number beside
+//! it) and J_n/J_0 per stage, from hand-made run folders
 //! whose results.json files follow the protocol's format (see docs/results/lapse/*/results.json).
 //! Seeds of one method and task are merged across folders; the cells are checked character for
 //! character against values worked out by hand.
@@ -45,11 +46,11 @@ fn run_folder(dir: &Path, algo: &str, env: &str, seeds: Vec<Value>) {
 }
 
 #[test]
-fn report_prints_mean_and_population_std_per_method_and_task() {
+fn report_prints_mean_and_sample_std_the_papers_number_and_stages() {
     let root = scratch("report");
     // Lapse on Hopper, seed 0 in one folder, seed 1 in another:
     //   seed 0: 100 · (60 + 73.4)/2/1000 = 6.67;  seed 1: 100 · (170 + 190.2)/2/1000 = 18.01
-    //   mean (6.67 + 18.01)/2 = 12.34, population std |18.01 − 6.67|/2 = 5.67 → "12.34 ± 5.67 (n=2)"
+    //   mean (6.67 + 18.01)/2 = 12.34, sample std |18.01 − 6.67|/√2 = 8.02 → "12.34 ± 8.02 (n=2)"
     run_folder(
         &root.join("lapse-hopper-s0"),
         "lapse",
@@ -64,7 +65,7 @@ fn report_prints_mean_and_population_std_per_method_and_task() {
     );
     // Offline on HalfCheetah, seeds 0 and 2 in one folder:
     //   seed 0: 100 · (90 + 110)/2/1000 = 10;  seed 2: 100 · (40 + 60)/2/1000 = 5
-    //   mean 7.5, population std 2.5 → "7.50 ± 2.50 (n=2)"
+    //   mean 7.5, sample std 5/√2 = 3.54 → "7.50 ± 3.54 (n=2)"
     run_folder(
         &root.join("offline-halfcheetah"),
         "offline",
@@ -86,14 +87,23 @@ fn report_prints_mean_and_population_std_per_method_and_task() {
     );
     let lines: Vec<&str> = stdout.lines().map(str::trim_end).collect();
     assert_eq!(
-        lines,
+        lines[..4],
         [
             "| Task | lapse | offline |",
             "|---|---|---|",
-            "| Hopper-v5 | 12.34 ± 5.67 (n=2) | — |",
-            "| HalfCheetah-v5 | — | 7.50 ± 2.50 (n=2) |",
+            "| Hopper-v5 | 12.34 ± 8.02 (n=2); paper 98.89 ± 3.09 | —; paper 74.16 ± 9.33 |",
+            "| HalfCheetah-v5 | —; paper 82.56 ± 4.48 | 7.50 ± 3.54 (n=2); paper 15.01 ± 2.71 |",
         ],
         "{stdout}"
     );
+    // J_n/J_0 per stage, mean over seeds: Hopper (6 + 17)/2 and (7.34 + 19.02)/2; HalfCheetah
+    // (9 + 4)/2 and (11 + 6)/2.
+    for row in [
+        "| Hopper-v5 | lapse | 11.5 | 13.2 |",
+        "| HalfCheetah-v5 | offline | 6.5 | 8.5 |",
+    ] {
+        assert!(lines.contains(&row), "{row} missing:\n{stdout}");
+    }
+    assert!(stdout.contains("sample std"), "{stdout}");
     let _ = std::fs::remove_dir_all(root);
 }

@@ -301,7 +301,8 @@ pub fn report(a: &ReportArgs) -> Result<()> {
     for m in &table.merged {
         eprintln!("note: {m}");
     }
-    print!("{}", table.markdown());
+    let paper = serl_zoo::report::references(serl_zoo::report::PAPER_TABLE1)?;
+    print!("{}", table.markdown(&paper));
     if let Some(p) = &a.plot {
         let groups: Vec<plot::BarGroup> = table
             .envs

@@ -1,14 +1,59 @@
 //! The Table 1 style report over finished run folders: per task (row) and method label
-//! (column), the mean ± population std over seeds of the normalised score. A seed of one
-//! (task, label) found in two folders counts once: with the same score it is merged (and said),
-//! with different scores the report is refused, naming both folders.
+//! (column), the mean ± **sample** std (n − 1) over seeds of the normalised score, with the
+//! paper's Table 1 number beside ours where the label is one of the paper's methods
+//! ([`PAPER_TABLE1`]); and per (task, label) the mean over seeds of J_n/J_0 at every stage. A seed
+//! of one (task, label) found in two folders counts once: with the same score it is merged (and
+//! said), with different scores the report is refused, naming both folders.
 use crate::error::{Result, ZooError};
-use crate::protocol::{RunResults, evaluation::mean_std};
+use crate::protocol::{RunResults, evaluation::mean_sample_std};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// The scores of one cell, by seed, with the folder each came from.
-type Cell = BTreeMap<u64, (f64, PathBuf)>;
+/// The paper's Table 1 as data: `[env id] label = [mean, ±]` (configs/paper-table1.toml).
+pub const PAPER_TABLE1: &str = include_str!("../../configs/paper-table1.toml");
+
+/// A reference score: mean and, where the source gives one, its ±.
+pub type Reference = (f64, Option<f64>);
+
+/// Reference scores by (env id, label).
+pub type References = BTreeMap<(String, String), Reference>;
+
+/// Parses a reference table in the form of [`PAPER_TABLE1`].
+pub fn references(text: &str) -> Result<References> {
+    let bad = |m: String| ZooError::Config(format!("reference scores: {m}"));
+    let table: toml::Table = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+    let mut out = References::new();
+    for (env, row) in &table {
+        let row = row
+            .as_table()
+            .ok_or_else(|| bad(format!("[{env}] is not a table")))?;
+        for (label, v) in row {
+            let nums: Option<Vec<f64>> = v.as_array().and_then(|a| {
+                a.iter()
+                    .map(|x| x.as_float().or(x.as_integer().map(|i| i as f64)))
+                    .collect()
+            });
+            let r = match nums.as_deref() {
+                Some([m]) => (*m, None),
+                Some([m, s]) => (*m, Some(*s)),
+                _ => return Err(bad(format!("{env}.{label} must be [mean] or [mean, std]"))),
+            };
+            out.insert((env.clone(), label.clone()), r);
+        }
+    }
+    Ok(out)
+}
+
+/// One seed of a cell: its score, J_n/J_0 per stage and the folder it came from.
+#[derive(Debug)]
+struct SeedScore {
+    score: f64,
+    ratios: Vec<f64>,
+    from: PathBuf,
+}
+
+/// The scores of one cell, by seed.
+type Cell = BTreeMap<u64, SeedScore>;
 
 /// The table.
 #[derive(Debug, Default)]
@@ -31,33 +76,36 @@ impl ScoreTable {
         if !self.labels.contains(&r.label) {
             self.labels.push(r.label.clone());
         }
-        let cell = self
-            .cells
-            .entry((r.env.clone(), r.label.clone()))
-            .or_default();
+        let key = (r.env.clone(), r.label.clone());
+        let cell = self.cells.entry(key).or_default();
         for s in &r.seeds {
             let Some(score) = s.score else { continue };
+            let what = format!("{} / {} seed {}", r.env, r.label, s.seed);
             match cell.get(&s.seed) {
                 None => {
-                    cell.insert(s.seed, (score, dir.to_path_buf()));
+                    let ratios = s.stages.iter().map(|st| st.ratio).collect();
+                    let from = dir.to_path_buf();
+                    cell.insert(
+                        s.seed,
+                        SeedScore {
+                            score,
+                            ratios,
+                            from,
+                        },
+                    );
                 }
-                Some((old, from)) if old.to_bits() == score.to_bits() => self.merged.push(format!(
-                    "{} / {} seed {}: in {} and {} with the same score {score:.2}, counted once",
-                    r.env,
-                    r.label,
-                    s.seed,
-                    from.display(),
+                Some(old) if old.score.to_bits() == score.to_bits() => self.merged.push(format!(
+                    "{what}: in {} and {} with the same score {score:.2}, counted once",
+                    old.from.display(),
                     dir.display()
                 )),
-                Some((old, from)) => {
+                Some(old) => {
                     return Err(ZooError::RunFolder {
                         path: dir.display().to_string(),
                         message: format!(
-                            "{} / {} seed {} is also in {} with another score ({old:.2} there, {score:.2} here); report each seed once",
-                            r.env,
-                            r.label,
-                            s.seed,
-                            from.display()
+                            "{what} is also in {} with another score ({:.2} there, {score:.2} here); report each seed once",
+                            old.from.display(),
+                            old.score
                         ),
                     });
                 }
@@ -66,30 +114,83 @@ impl ScoreTable {
         Ok(())
     }
 
-    /// Mean, std and number of seeds of a cell, if it has any.
+    /// Mean, sample std and number of seeds of a cell, if it has any.
     pub fn stat(&self, env: &str, label: &str) -> Option<(f64, f64, usize)> {
         let c = self.cells.get(&(env.to_string(), label.to_string()))?;
-        let v: Vec<f64> = c.values().map(|(s, _)| *s).collect();
+        let v: Vec<f64> = c.values().map(|s| s.score).collect();
         (!v.is_empty()).then(|| {
-            let (m, s) = mean_std(&v);
+            let (m, s) = mean_sample_std(&v);
             (m, s, v.len())
         })
     }
 
-    /// The Markdown table: `| Task | label … |`, cells `m ± s (n=k)` or `—`.
-    pub fn markdown(&self) -> String {
+    /// Mean over a cell's seeds of J_n/J_0 (in %) at every stage n = 1, 2, … that all its seeds ran.
+    pub fn stage_means(&self, env: &str, label: &str) -> Option<Vec<f64>> {
+        let c = self.cells.get(&(env.to_string(), label.to_string()))?;
+        let n = c.values().map(|s| s.ratios.len()).min()?;
+        let k = c.len() as f64;
+        Some(
+            (0..n)
+                .map(|i| 100.0 * c.values().map(|s| s.ratios[i]).sum::<f64>() / k)
+                .collect(),
+        )
+    }
+
+    /// The Markdown report: the score table — cells `m ± s (n=k)` (`m (n=1)` for one seed),
+    /// `; paper m ± s` where
+    /// `paper` has the (task, label), `—` for none — then J_n/J_0 per stage.
+    pub fn markdown(&self, paper: &References) -> String {
         let mut out = format!("| Task | {} |\n", self.labels.join(" | "));
         out += &format!("|---|{}\n", "---|".repeat(self.labels.len()));
         for e in &self.envs {
             let row: Vec<String> = self
                 .labels
                 .iter()
-                .map(|l| match self.stat(e, l) {
-                    Some((m, s, n)) => format!("{m:.2} ± {s:.2} (n={n})"),
-                    None => "—".into(),
-                })
+                .map(|l| self.cell_text(e, l, paper))
                 .collect();
             out += &format!("| {e} | {} |\n", row.join(" | "));
+        }
+        out += "\nNormalised score 100 · mean_n J_n/J_0 over the stages; ± is the sample std over seeds \
+                (n − 1); the paper's ± is over its 5 seeds (kind not stated).\n";
+        out + &self.stages_markdown()
+    }
+
+    fn cell_text(&self, env: &str, label: &str, paper: &References) -> String {
+        let ours = match self.stat(env, label) {
+            Some((m, _, 1)) => format!("{m:.2} (n=1)"),
+            Some((m, s, n)) => format!("{m:.2} ± {s:.2} (n={n})"),
+            None => "—".into(),
+        };
+        match paper.get(&(env.to_string(), label.to_string())) {
+            Some((m, Some(s))) => format!("{ours}; paper {m:.2} ± {s:.2}"),
+            Some((m, None)) => format!("{ours}; paper {m:.2}"),
+            None => ours,
+        }
+    }
+
+    /// J_n/J_0 (%) per stage, mean over seeds: one row per (task, label).
+    fn stages_markdown(&self) -> String {
+        let rows: Vec<(String, String, Vec<f64>)> = self
+            .envs
+            .iter()
+            .flat_map(|e| self.labels.iter().map(move |l| (e, l)))
+            .filter_map(|(e, l)| Some((e.clone(), l.clone(), self.stage_means(e, l)?)))
+            .collect();
+        let n = rows.iter().map(|r| r.2.len()).max().unwrap_or(0);
+        if n == 0 {
+            return String::new();
+        }
+        let heads: Vec<String> = (1..=n).map(|i| format!("stage {i}")).collect();
+        let mut out = format!(
+            "\nJ_n/J_0 per stage (%), mean over seeds:\n\n| Task | label | {} |\n|---|---|{}\n",
+            heads.join(" | "),
+            "---|".repeat(n)
+        );
+        for (e, l, v) in rows {
+            let cells: Vec<String> = (0..n)
+                .map(|i| v.get(i).map_or("—".into(), |x| format!("{x:.1}")))
+                .collect();
+            out += &format!("| {e} | {l} | {} |\n", cells.join(" | "));
         }
         out
     }
@@ -108,7 +209,7 @@ pub fn score_table(dirs: &[PathBuf]) -> Result<ScoreTable> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::SeedState;
+    use crate::protocol::{SeedState, StageResult};
 
     fn run(env: &str, label: &str, scores: &[(u64, f64)]) -> RunResults {
         let seeds = scores
@@ -116,6 +217,13 @@ mod tests {
             .map(|&(seed, s)| SeedState {
                 seed,
                 score: Some(s),
+                stages: (1..=2)
+                    .map(|stage| StageResult {
+                        stage,
+                        ratio: s / 100.0 + 0.1 * (stage as f64 - 1.5),
+                        ..StageResult::default()
+                    })
+                    .collect(),
                 ..SeedState::default()
             })
             .collect();
@@ -123,7 +231,7 @@ mod tests {
     }
 
     #[test]
-    fn mean_and_population_std_per_cell() {
+    fn mean_and_sample_std_per_cell_with_the_papers_number_and_stages() {
         let mut t = ScoreTable::default();
         t.add(
             Path::new("a"),
@@ -136,16 +244,42 @@ mod tests {
             .unwrap();
         t.add(Path::new("d"), &run("Ant-v5", "offline", &[(0, 5.0)]))
             .unwrap();
-        // (80, 90, 100): mean 90, population std sqrt(200/3) = 8.1650.
+        // (80, 90, 100): mean 90, sample std sqrt(200/2) = 10.
         let (m, s, n) = t.stat("Hopper-v5", "lapse").unwrap();
         assert_eq!((m, n), (90.0, 3));
-        assert!((s - (200.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((s - 10.0).abs() < 1e-12);
+        let paper = references(PAPER_TABLE1).unwrap();
         assert_eq!(
-            t.markdown(),
-            "| Task | lapse | offline |\n|---|---|---|\n\
-             | Hopper-v5 | 90.00 ± 8.16 (n=3) | 10.00 ± 0.00 (n=1) |\n\
-             | Ant-v5 | — | 5.00 ± 0.00 (n=1) |\n"
+            paper[&("Hopper-v5".into(), "lapse".into())],
+            (98.89, Some(3.09))
         );
+        assert_eq!(
+            paper[&("RoadRunner".into(), "offline".into())],
+            (6.92, None)
+        );
+        let md = t.markdown(&paper);
+        assert!(
+            md.starts_with(
+                "| Task | lapse | offline |\n|---|---|---|\n\
+                 | Hopper-v5 | 90.00 ± 10.00 (n=3); paper 98.89 ± 3.09 | 10.00 (n=1); paper 74.16 ± 9.33 |\n\
+                 | Ant-v5 | —; paper 84.02 ± 2.69 | 5.00 (n=1); paper 82.63 ± 4.95 |\n"
+            ),
+            "{md}"
+        );
+        // Stage means: (s/100 ∓ 0.05) · 100 averaged over seeds → 85 and 95 for lapse.
+        assert!(md.contains("| Hopper-v5 | lapse | 85.0 | 95.0 |"), "{md}");
+        assert!(md.contains("sample std"), "{md}");
+    }
+
+    #[test]
+    fn bad_reference_tables_are_refused() {
+        for bad in [
+            "x = 1",
+            "[\"Hopper-v5\"]\nlapse = \"high\"",
+            "[\"Hopper-v5\"]\nlapse = [1, 2, 3]",
+        ] {
+            assert!(references(bad).is_err(), "{bad}");
+        }
     }
 
     #[test]

@@ -44,6 +44,14 @@ pub fn returns(env: &mut StagedEnv, episodes: usize, seed: u64, act: Policy) -> 
     Ok(returns_timed(env, episodes, seed, act)?.0)
 }
 
+/// Mean and sample standard deviation (n − 1 in the denominator; 0 for fewer than two values) —
+/// the spread over seeds that `serl-bench report` quotes.
+pub fn mean_sample_std(v: &[f64]) -> (f64, f64) {
+    let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let ss = v.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+    (m, (ss / (v.len().max(2) - 1) as f64).sqrt())
+}
+
 /// Population mean and standard deviation (0, 0 for no values).
 pub fn mean_std(v: &[f64]) -> (f64, f64) {
     let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
