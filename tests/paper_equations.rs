@@ -131,6 +131,18 @@ fn occupancy_weights_follow_eq_43() {
 }
 
 #[test]
+fn the_mode_blend_acts_with_the_heaviest_member_alone() {
+    use serl_algos::lapse::Blend;
+    // c = (0.315, 0.315, 0.27, 0.1): Eq. 8's mean keeps every weight; the mode takes the largest,
+    // the newer of the two tied ones (member 1).
+    let c = occupancy_weights(&[0.5, 0.7, 0.9]);
+    assert_eq!(Blend::Mean.apply(&c), c);
+    assert_eq!(Blend::Mode.apply(&c), vec![0.0, 1.0, 0.0, 0.0]);
+    assert_eq!(Blend::Mode.apply(&[0.2, 0.0, 0.8]), vec![0.0, 0.0, 1.0]);
+    assert_eq!(Blend::Mode.apply(&[1.0]), vec![1.0]);
+}
+
+#[test]
 fn pruning_at_0_2_drops_the_light_member_and_renormalises() {
     // Alg. 4 with threshold 0.2 on c = (0.315, 0.315, 0.27, 0.1): only c_3 < 0.2 goes; the rest
     // renormalised by 0.9: (0.315/0.9, 0.315/0.9, 0.27/0.9) = (0.35, 0.35, 0.30).

@@ -255,6 +255,11 @@ impl Options for LapseConfig {
                 "trajectories of D_n held out for κ only",
             ),
             OptionHelp::new("kappa_executed", "bool", "κ on clipped (executed) actions"),
+            OptionHelp::new(
+                "blend",
+                "string",
+                "members' actions: `mean` (Eq. 8) or `mode` (heaviest member)",
+            ),
         ];
         v.extend(nested("recon", ReconConfig::help()));
         v.extend(nested("offline", Td3BcConfig::help()));

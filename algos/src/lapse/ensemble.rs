@@ -6,11 +6,44 @@
 //! the threshold (0.2), renormalises their weights, and frees the networks nobody needs any more
 //! (pruned offline policies, and reconstructors below the lowest kept member), which is what
 //! Table 4's storage and inference-time figures measure.
+//!
+//! [`Blend::Mode`] (an option, not the paper's): act with the heaviest member alone — the mean of
+//! the mixture's heaviest component, where Eq. 8's linear blend takes the mixture's mean. Two good
+//! members with different gaits can blend into a bad action (docs/lapse.md).
 use crate::backbones::ppo::PpoPolicy;
 use crate::backbones::td3_bc::Td3BcPolicy;
 use crate::error::{AlgoError, Result};
 use crate::lapse::reconstruction::Reconstructor;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+/// How the members' actions combine into π_n's deterministic action.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Blend {
+    /// Σ_i w_i · a_i: Eq. 8 and the authors' code.
+    #[default]
+    Mean,
+    /// The action of the member with the largest weight (ties: the newest).
+    Mode,
+}
+
+impl Blend {
+    /// The weights this blend acts with: `w` itself, or one-hot at its largest entry.
+    pub fn apply(self, w: &[f64]) -> Vec<f64> {
+        match self {
+            Blend::Mean => w.to_vec(),
+            Blend::Mode => {
+                let best = (0..w.len())
+                    .rev()
+                    .fold(w.len() - 1, |b, i| if w[i] > w[b] { i } else { b });
+                (0..w.len())
+                    .map(|i| if i == best { 1.0 } else { 0.0 })
+                    .collect()
+            }
+        }
+    }
+}
 
 /// What one adaptation added: g_n (S_{n+1} → S_n), π^off_{n+1} on S_{n+1} and κ_{n+1}.
 pub struct StagePolicy {
@@ -32,6 +65,8 @@ pub struct LapsePolicy {
     alive: Vec<bool>,
     sigma: Vec<f32>,
     max_action: f32,
+    /// How members combine (saved with the ensemble).
+    pub blend: Blend,
 }
 
 impl LapsePolicy {
@@ -44,6 +79,7 @@ impl LapsePolicy {
             alive: vec![true],
             sigma,
             max_action,
+            blend: Blend::Mean,
         }
     }
     /// π_0's action standard deviations (for the KL divergence of κ).
@@ -197,8 +233,10 @@ impl LapsePolicy {
             .ok_or_else(|| AlgoError::Invalid("no offline policy at the newest stage".into()))
     }
 
-    /// Σ_i w_i · member_i(g_i ∘ … ∘ g_{top−1}(s_top)) over members 0..=top.
+    /// Σ_i w_i · member_i(g_i ∘ … ∘ g_{top−1}(s_top)) over members 0..=top, with `w` as
+    /// [`Blend::apply`] makes it.
     fn act_from(&self, top: usize, obs: &[f64], w: &[f64]) -> Result<Vec<f32>> {
+        let w = &self.blend.apply(w)[..];
         let ad = self.sigma.len();
         let mut out = vec![0f32; ad];
         let mut s = obs.to_vec();
@@ -254,6 +292,7 @@ impl LapsePolicy {
         let meta = serde_json::json!({
             "format": FORMAT, "stages": stages, "alive": self.alive, "max_action": self.max_action,
             "obs_dim0": self.pi0.obs_rms.mean.len(), "act_dim": self.sigma.len(),
+            "blend": self.blend,
         });
         std::fs::write(
             dir.join("ensemble.json"),
@@ -289,6 +328,11 @@ impl LapsePolicy {
             .as_f64()
             .ok_or_else(|| bad("missing max_action".into()))? as f32;
         let mut p = LapsePolicy::new(pi0, max_action);
+        // Files written before the option existed blended linearly.
+        if !v["blend"].is_null() {
+            p.blend = serde_json::from_value(v["blend"].clone())
+                .map_err(|e| bad(format!("blend: {e}")))?;
+        }
         let mut prev = od0;
         for (k, s) in v["stages"]
             .as_array()

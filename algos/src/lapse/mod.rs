@@ -8,7 +8,7 @@ pub mod reconstruction;
 
 use crate::backbones::td3_bc::{self, Td3BcConfig};
 use crate::error::{AlgoError, Result};
-pub use ensemble::{LapsePolicy, StagePolicy};
+pub use ensemble::{Blend, LapsePolicy, StagePolicy};
 pub use kappa::Divergence;
 use reconstruction::ReconConfig;
 use serde::{Deserialize, Serialize};
@@ -47,6 +47,9 @@ pub struct LapseConfig {
     /// Compare the executed actions, clip(·, ±max_action), in κ's divergences instead of the raw
     /// outputs (default false: raw, as the authors' code).
     pub kappa_executed: bool,
+    /// How π_n combines its members' actions: `mean` (Eq. 8's linear blend, the default) or
+    /// `mode` (the heaviest member alone, [`Blend::Mode`]).
+    pub blend: Blend,
 }
 
 impl Default for LapseConfig {
@@ -63,6 +66,7 @@ impl Default for LapseConfig {
             fixed_kappa: None,
             kappa_holdout: 0,
             kappa_executed: false,
+            blend: Blend::Mean,
         }
     }
 }
@@ -131,6 +135,7 @@ pub fn adapt(
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<BTreeMap<String, f64>> {
     cfg.validate()?;
+    policy.blend = cfg.blend;
     let mut report = BTreeMap::new();
     let old = offline::rows(&data.obs)?;
     let new = offline::rows(&data.obs_next_stage)?;
