@@ -21,6 +21,13 @@ What it does, in one invocation:
    - cgan: one reconstruction cGAN iteration (paper Eq. 1-3; generator 11-64-64-11, discriminator
      22-64-64-1, batch 256, Adam 3e-4, one discriminator step then one generator step on
      BCE + lambda * L2, lambda = 10), PyTorch written in the pix2pix manner of the authors' code;
+   - ppo: PPO's env steps/s on Hopper-v5 (rollouts of 2048 steps and their update, 10 epochs x 32
+     minibatches, 64-64 tanh actor and critic, Adam 3e-4 eps 1e-5 annealed, clipped surrogate and
+     value loss, joint grad-norm clip 0.5), PyTorch written in the manner of CleanRL's
+     ppo_continuous_action.py with its wrapper stack (ClipAction, NormalizeObservation, clip 10,
+     NormalizeReward, clip 10) on gym.make("Hopper-v5"): `--ppo-iters` iterations after one untimed
+     one, against `serl-bench train --algo ppo --env hopper --steps 2048 * --ppo-ours-iters`
+     (summary.json's env_steps_per_sec: training only, no evaluation);
    - env: random-action steps/s, resets included, `gym.make(ID)` against
      `serl-bench env bench --env ID --steps 200000`, for Hopper, HalfCheetah, Walker2d and Ant v5.
    Both sides train on the same data: D_1 of a one-stage protocol run on the `official` schedule
@@ -260,6 +267,114 @@ def worker_cgan(iters, warmup, data):
     return timed(step, iters, warmup, torch)
 
 
+def worker_ppo(iters, warmup):
+    """CleanRL-style PPO on Hopper-v5, one env, one thread: env steps/s over `iters` iterations
+    (rollout + update) after `warmup` untimed ones."""
+    import gymnasium as gym
+    import numpy as np
+    torch = _torch_setup()
+    nn = torch.nn
+    env = gym.make("Hopper-v5")
+    env = gym.wrappers.RecordEpisodeStatistics(env)
+    env = gym.wrappers.ClipAction(env)
+    env = gym.wrappers.NormalizeObservation(env)
+    env = gym.wrappers.TransformObservation(env, lambda o: np.clip(o, -10, 10),
+                                            env.observation_space)
+    env = gym.wrappers.NormalizeReward(env, gamma=0.99)
+    env = gym.wrappers.TransformReward(env, lambda r: float(np.clip(r, -10, 10)))
+    od, ad = env.observation_space.shape[0], env.action_space.shape[0]
+
+    def layer(i, o, gain=np.sqrt(2)):
+        lin = nn.Linear(i, o)
+        nn.init.orthogonal_(lin.weight, gain)
+        nn.init.constant_(lin.bias, 0.0)
+        return lin
+
+    critic = nn.Sequential(layer(od, 64), nn.Tanh(), layer(64, 64), nn.Tanh(), layer(64, 1, 1.0))
+    actor = nn.Sequential(layer(od, 64), nn.Tanh(), layer(64, 64), nn.Tanh(), layer(64, ad, 0.01))
+    log_std = nn.Parameter(torch.zeros(1, ad))
+    params = list(actor.parameters()) + list(critic.parameters()) + [log_std]
+    opt = torch.optim.Adam(params, lr=3e-4, eps=1e-5)
+    T, epochs, nmb, gamma, lam, clip = 2048, 10, 32, 0.99, 0.95, 0.2
+    total_iters = warmup + iters
+    obs_b = torch.zeros(T, od)
+    act_b, logp_b = torch.zeros(T, ad), torch.zeros(T)
+    rew_b, done_b, val_b = torch.zeros(T), torch.zeros(T), torch.zeros(T)
+    next_obs = torch.tensor(env.reset(seed=1)[0], dtype=torch.float32)
+    next_done = 0.0
+
+    def dist(x):
+        return torch.distributions.Normal(actor(x), log_std.expand(x.shape[0], ad).exp())
+
+    def iteration(it):
+        nonlocal next_obs, next_done
+        for g in opt.param_groups:
+            g["lr"] = (1.0 - it / total_iters) * 3e-4
+        for t in range(T):
+            obs_b[t], done_b[t] = next_obs, next_done
+            with torch.no_grad():
+                d = dist(next_obs[None])
+                a = d.sample()
+                logp_b[t] = d.log_prob(a).sum(1)[0]
+                val_b[t] = critic(next_obs[None])[0, 0]
+            act_b[t] = a[0]
+            o, r, term, trunc, _ = env.step(a[0].numpy())
+            rew_b[t] = r
+            next_done = float(term or trunc)
+            if term or trunc:
+                o, _ = env.reset()
+            next_obs = torch.tensor(o, dtype=torch.float32)
+        with torch.no_grad():
+            nv = critic(next_obs[None])[0, 0]
+            adv = torch.zeros(T)
+            last = 0.0
+            for t in reversed(range(T)):
+                nonterm = 1.0 - (next_done if t == T - 1 else done_b[t + 1])
+                v_next = nv if t == T - 1 else val_b[t + 1]
+                delta = rew_b[t] + gamma * v_next * nonterm - val_b[t]
+                last = delta + gamma * lam * nonterm * last
+                adv[t] = last
+            ret = adv + val_b
+        idx = np.arange(T)
+        mb = T // nmb
+        for _ in range(epochs):
+            np.random.shuffle(idx)
+            for s0 in range(0, T, mb):
+                j = idx[s0:s0 + mb]
+                d = dist(obs_b[j])
+                new_lp = d.log_prob(act_b[j]).sum(1)
+                ratio = (new_lp - logp_b[j]).exp()
+                a_j = adv[j]
+                a_j = (a_j - a_j.mean()) / (a_j.std() + 1e-8)
+                pg = torch.max(-a_j * ratio, -a_j * ratio.clamp(1 - clip, 1 + clip)).mean()
+                v = critic(obs_b[j]).view(-1)
+                v_clip = val_b[j] + (v - val_b[j]).clamp(-clip, clip)
+                v_loss = 0.5 * torch.max((v - ret[j]) ** 2, (v_clip - ret[j]) ** 2).mean()
+                loss = pg - 0.0 * d.entropy().sum(1).mean() + 0.5 * v_loss
+                opt.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(params, 0.5)
+                opt.step()
+
+    for it in range(warmup):
+        iteration(it)
+    t0 = time.perf_counter()
+    for it in range(warmup, total_iters):
+        iteration(it)
+    dt = time.perf_counter() - t0
+    return {"iters": iters, "steps": iters * T, "seconds": dt, "per_sec": iters * T / dt,
+            "torch": torch.__version__, "gymnasium": gym.__version__}
+
+
+def ours_ppo(binary, tmp, iters):
+    out = tmp / "ppo"
+    shutil.rmtree(out, ignore_errors=True)
+    serl(binary, "train", "--algo", "ppo", "--env", "hopper", "--steps", 2048 * iters,
+         "--seed", 1, "--eval-episodes", 1, "--out", out)
+    d = json.loads((out / "summary.json").read_text())
+    return {"steps": d["steps"], "seconds": d["wall_s"], "per_sec": d["env_steps_per_sec"]}
+
+
 def worker_gym(env_id, steps):
     """gym.make(env_id) random-action steps/s, resets included (as `serl-bench env bench`)."""
     import gymnasium as gym
@@ -282,6 +397,8 @@ def run_worker(args):
         out = worker_td3bc(args.iters, args.warmup, True, args.data)
     elif args.worker == "cgan":
         out = worker_cgan(args.iters, args.warmup, args.data)
+    elif args.worker == "ppo":
+        out = worker_ppo(args.iters, args.warmup)
     elif args.worker == "gym":
         out = worker_gym(args.env_id, args.steps)
     else:
@@ -414,8 +531,8 @@ def ours_env(binary, alias, steps):
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--only", default="td3bc,td3bc-lapse,cgan,env",
-                   help="comma-separated subset of td3bc, td3bc-lapse, cgan, env")
+    p.add_argument("--only", default="td3bc,td3bc-lapse,cgan,ppo,env",
+                   help="comma-separated subset of td3bc, td3bc-lapse, cgan, ppo, env")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--venv", type=Path, default=DEFAULT_VENV)
     p.add_argument("--binary", type=Path, default=ROOT / "target" / "release" / "serl-bench")
@@ -423,6 +540,10 @@ def main():
                    help="timed TD3+BC iterations per side (ours: the difference of two runs)")
     p.add_argument("--td3-lapse-iters", type=int, default=2000)
     p.add_argument("--cgan-iters", type=int, default=5000)
+    p.add_argument("--ppo-iters", type=int, default=6,
+                   help="timed PyTorch PPO iterations of 2048 steps (after one untimed)")
+    p.add_argument("--ppo-ours-iters", type=int, default=100,
+                   help="our PPO iterations of 2048 steps (`serl-bench train --steps`)")
     p.add_argument("--env-steps", type=int, default=200000, help="serl-bench env bench --steps")
     p.add_argument("--gym-steps", type=int, default=50000, help="Gymnasium steps per sample")
     p.add_argument("--envs", default="hopper,halfcheetah,walker,ant")
@@ -448,7 +569,7 @@ def main():
         return run_worker(args)
 
     only = [s.strip() for s in args.only.split(",") if s.strip()]
-    bad = set(only) - {"td3bc", "td3bc-lapse", "cgan", "env"}
+    bad = set(only) - {"td3bc", "td3bc-lapse", "cgan", "ppo", "env"}
     if bad:
         die(f"unknown --only item(s): {', '.join(sorted(bad))}")
     if not args.binary.exists():
@@ -479,7 +600,7 @@ def main():
     samples = {}  # row -> list of (ours, theirs)
     few = 50
     try:
-        if any(k != "env" for k in only):
+        if any(k not in ("env", "ppo") for k in only):
             # π_0 (cached) and D_1, shared by every ours-run and given to the PyTorch side.
             serl(args.binary, "--algo", "offline", *protocol_args(args),
                  "--set", "offline.iterations=1", "--out", tmp / "warm")
@@ -498,6 +619,14 @@ def main():
                               f"{ou['per_sec']:.0f}/s, gymnasium {th['per_sec']:.0f}/s, "
                               f"{ou['per_sec'] / th['per_sec']:.2f}x", file=sys.stderr)
                     continue
+                if kind == "ppo":
+                    th = worker(py, "ppo", "--iters", args.ppo_iters, "--warmup", 1, cwd=tmp)
+                    ou = ours_ppo(args.binary, tmp, args.ppo_ours_iters)
+                    samples.setdefault(kind, []).append((ou, th))
+                    print(f"[{rep + 1}/{args.repeats}] ppo: ours {ou['per_sec']:.0f} steps/s, "
+                          f"torch {th['per_sec']:.0f} steps/s, {ou['per_sec'] / th['per_sec']:.2f}x",
+                          file=sys.stderr)
+                    continue
                 n = {"cgan": args.cgan_iters, "td3bc": args.td3_iters,
                      "td3bc-lapse": args.td3_lapse_iters}[kind]
                 th = worker(py, kind, "--iters", n, "--warmup", few, "--data", data)
@@ -511,7 +640,8 @@ def main():
 
     names = {"td3bc": "TD3+BC iteration (Hopper, 256-256 x3, batch 256)",
              "td3bc-lapse": "TD3+BC + Lapse smoothing term (64 x 10)",
-             "cgan": "cGAN iteration (11-64-64-11 / 22-64-64-1, batch 256)"}
+             "cgan": "cGAN iteration (11-64-64-11 / 22-64-64-1, batch 256)",
+             "ppo": "PPO on Hopper-v5, env steps/s (rollout + update; vs CleanRL-style torch)"}
     print(f"\nside by side, {args.repeats} repeats, one thread; ratio = ours / theirs "
           f"(higher = serl-bench faster); load after: {os.getloadavg()[0]:.2f}\n")
     print("| what | serl-bench (median) | PyTorch / Gymnasium (median) | ratio, median | "
@@ -519,7 +649,7 @@ def main():
     print("|---|---|---|---|---|")
     for key, pairs in samples.items():
         ratios = [o["per_sec"] / t["per_sec"] for o, t in pairs]
-        unit = "steps/s" if key.startswith("env") else "it/s"
+        unit = "steps/s" if key.startswith("env") or key == "ppo" else "it/s"
         mo = statistics.median(o["per_sec"] for o, _ in pairs)
         mt = statistics.median(t["per_sec"] for _, t in pairs)
         name = names.get(key, key[4:] + " random-action steps (vs gym.make)")
