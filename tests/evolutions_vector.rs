@@ -5,7 +5,9 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use serl_envs::{Action, Env, Obs, make};
 use serl_evolutions::vector::{AddSensors, LinearMap, PairMode, RemoveSensors, Rotate, UnitScale};
-use serl_evolutions::{Context, Dataset, EvoError, Evolution, Layout, Schedule, StagedEnv};
+use serl_evolutions::{
+    Context, Dataset, DatasetSize, EvoError, Evolution, Layout, Schedule, StagedEnv,
+};
 
 fn hopper() -> Box<dyn Env> {
     make("hopper").unwrap()
@@ -411,4 +413,55 @@ fn datasets_hold_ten_trajectories_and_round_trip_through_npz() {
     // A file that is not a dataset is refused.
     std::fs::write(&p, b"not a zip").unwrap();
     assert!(matches!(Dataset::load(&p), Err(EvoError::Dataset { .. })));
+}
+
+#[test]
+fn datasets_sized_in_steps_take_whole_episodes_until_the_budget_or_the_cap() {
+    let staged = || {
+        let env = hopper();
+        let chain = Schedule::named("paper", env.as_ref())
+            .unwrap()
+            .build(env.as_ref(), 3)
+            .unwrap();
+        StagedEnv::new(env, chain, 1, 3).unwrap()
+    };
+    let space = staged().action_space().clone();
+    let collect = |size: DatasetSize| {
+        let mut rng = StdRng::seed_from_u64(9);
+        Dataset::collect_sized(&mut staged(), size, 100, &mut |_| {
+            space.sample_action(&mut rng)
+        })
+    };
+    // Random actions fall within tens of steps: two episodes are far short of 400 steps.
+    let size = |episodes, min_steps, max_episodes| DatasetSize {
+        episodes,
+        min_steps,
+        max_episodes,
+    };
+    let two = collect(DatasetSize::episodes(2)).unwrap();
+    assert!(two.len() < 400, "{} steps", two.len());
+    let d = collect(size(2, 400, 100)).unwrap();
+    let n = d.episode_lengths.len();
+    assert!(d.len() >= 400 && n > 2, "{} steps in {n} episodes", d.len());
+    let before_last: u64 = d.episode_lengths[..n - 1].iter().sum();
+    assert!(
+        (before_last as usize) < 400,
+        "stops after the episode that reaches 400"
+    );
+    assert_eq!(d.episode_lengths.iter().sum::<u64>() as usize, d.len());
+    assert_eq!(
+        d.episode_lengths[..2],
+        two.episode_lengths[..],
+        "same first episodes"
+    );
+    // The cap wins over the step budget; a budget already met adds nothing.
+    assert_eq!(
+        collect(size(2, 100_000, 5)).unwrap().episode_lengths.len(),
+        5
+    );
+    assert_eq!(collect(size(2, 1, 100)).unwrap(), two);
+    assert!(matches!(
+        collect(size(3, 0, 2)),
+        Err(EvoError::Invalid { .. })
+    ));
 }

@@ -238,6 +238,44 @@ fn kappa_holdout_scores_the_candidates_on_the_last_trajectories_only() {
 }
 
 #[test]
+fn d_n_sized_in_steps_and_collected_with_behaviour_noise() {
+    // `protocol.min_steps`: whole episodes past `trajectories` until D_0 holds that many steps.
+    // `protocol.behaviour_noise`: the same states (same π_0, same reset seeds), actions moved by
+    // seeded Gaussian noise; the same seed gives the same D_0.
+    let cache = scratch("cache-size");
+    let d0 = |name: &str, set: &[&str]| {
+        let out = scratch(name);
+        let mut extra = vec!["--stages", "1"];
+        for s in set {
+            extra.extend(["--set", s]);
+        }
+        ok(&run(&out, &cache, &extra));
+        let d = serl_evolutions::Dataset::load(&out.join("seed-0").join("data-0.npz")).unwrap();
+        let _ = std::fs::remove_dir_all(out);
+        d
+    };
+    let plain = d0("size-plain", &[]);
+    let sized = d0("size-steps", &["protocol.min_steps=400"]);
+    let n = sized.episode_lengths.len();
+    let before_last: u64 = sized.episode_lengths[..n - 1].iter().sum();
+    assert!(sized.len() >= 400 && n >= 2 && (before_last as usize) < 400.max(plain.len()));
+    assert_eq!(sized.episode_lengths[..2], plain.episode_lengths[..]);
+    let noisy = d0("size-noise", &["protocol.behaviour_noise=0.2"]);
+    let ad = plain.meta.action_dim;
+    let first = |d: &serl_evolutions::Dataset| match &d.obs {
+        serl_evolutions::dataset::Column::F64(v) => v[..d.meta.layout.dim()].to_vec(),
+        _ => panic!("vector observations"),
+    };
+    assert_eq!(first(&noisy), first(&plain), "same first state");
+    let gap: f32 = (0..ad)
+        .map(|i| (noisy.actions[i] - plain.actions[i]).abs())
+        .sum();
+    assert!(gap > 1e-4 && gap < 5.0 * 0.2 * ad as f32, "{gap}");
+    assert_eq!(d0("size-noise-2", &["protocol.behaviour_noise=0.2"]), noisy);
+    let _ = std::fs::remove_dir_all(cache);
+}
+
+#[test]
 fn unknown_names_and_keys_get_suggestions() {
     let cache = scratch("cache-bad");
     let out = scratch("bad");

@@ -214,6 +214,15 @@ fn a_quick_run_follows_the_equations() {
             "2",
             "--set",
             "lapse.prune_threshold=0",
+            // The paper's Eq. 7–9 as written (the preset departs from them: configs/lapse.toml).
+            "--set",
+            "lapse.beta_max=2.5",
+            "--set",
+            "lapse.kappa_holdout=0",
+            "--set",
+            "lapse.kappa_executed=false",
+            "--set",
+            "lapse.blend=\"mean\"",
         ],
     );
     ok(&o);

@@ -74,6 +74,26 @@ pub struct Dataset {
     pub episode_lengths: Vec<u64>,
 }
 
+/// How much data [`Dataset::collect_sized`] gathers: whole episodes, at least `episodes`, more
+/// until `min_steps` transitions, never more than `max_episodes`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Size {
+    pub episodes: usize,
+    pub min_steps: usize,
+    pub max_episodes: usize,
+}
+
+impl Size {
+    /// Exactly `n` episodes.
+    pub fn episodes(n: usize) -> Self {
+        Self {
+            episodes: n,
+            min_steps: 0,
+            max_episodes: n.max(1),
+        }
+    }
+}
+
 impl Dataset {
     pub fn len(&self) -> usize {
         self.rewards.len()
@@ -94,10 +114,26 @@ impl Dataset {
         seed: u64,
         policy: &mut dyn FnMut(&Obs) -> Action,
     ) -> Result<Dataset> {
-        if trajectories == 0 {
+        Self::collect_sized(env, Size::episodes(trajectories), seed, policy)
+    }
+
+    /// As [`Dataset::collect`], sized by `size`: at least `size.episodes` whole episodes, then
+    /// more whole episodes until D_n holds `size.min_steps` transitions or `size.max_episodes`
+    /// episodes were collected (the authors' collector takes a fixed 10,000 steps; a policy that
+    /// falls early then still yields that much data).
+    pub fn collect_sized(
+        env: &mut StagedEnv,
+        size: Size,
+        seed: u64,
+        policy: &mut dyn FnMut(&Obs) -> Action,
+    ) -> Result<Dataset> {
+        if size.episodes == 0 || size.max_episodes < size.episodes {
             return Err(EvoError::Invalid {
                 op: "collect",
-                message: "collect at least one trajectory".into(),
+                message: format!(
+                    "collect at least one trajectory and at most max_episodes = {} (asked {})",
+                    size.max_episodes, size.episodes
+                ),
             });
         }
         let stage = env.stage();
@@ -114,8 +150,14 @@ impl Dataset {
             action_dim: env.action_space().flat_dim(),
         };
         let mut d: Option<Dataset> = None;
-        for ep in 0..trajectories {
+        let enough = |d: &Option<Dataset>, ep: usize| {
+            ep >= size.max_episodes
+                || (ep >= size.episodes && d.as_ref().map_or(0, Dataset::len) >= size.min_steps)
+        };
+        let mut ep = 0;
+        while !enough(&d, ep) {
             env.reset(Some(seed.wrapping_add(ep as u64)))?;
+            ep += 1;
             let (mut s, mut s1) = pair(env);
             let (mut ret, mut len) = (0.0, 0u64);
             loop {

@@ -18,7 +18,7 @@ pub mod schedule;
 pub mod stage;
 pub mod vector;
 
-pub use dataset::Dataset;
+pub use dataset::{Dataset, Size as DatasetSize};
 pub use error::{EvoError, Result};
 pub use evolution::{Context, Evolution};
 pub use layout::{ImageLayout, Layout, Segment};

@@ -31,7 +31,7 @@ use crate::registry::Zoo;
 use run_state::write_atomic;
 use serde::{Deserialize, Serialize};
 use serl_algos::options::{OptionHelp, Options};
-use serl_evolutions::{Schedule, StagedEnv};
+use serl_evolutions::{DatasetSize, Schedule, StagedEnv};
 use std::path::PathBuf;
 use toml::Table;
 
@@ -44,6 +44,14 @@ pub struct ProtocolConfig {
     /// Number of evolutions N to run (default: all of the schedule's).
     pub stages: Option<usize>,
     pub trajectories: usize,
+    /// D_n continues with whole episodes until it holds this many transitions (the authors'
+    /// collector takes 10,000 steps; the paper's C.4 gives trajectories). Unset: exactly
+    /// `trajectories` episodes. Never more than 100 episodes.
+    pub min_steps: Option<usize>,
+    /// Standard deviation of Gaussian noise added to every continuous action component of the
+    /// behaviour policy while D_n is collected (0: π_n acts deterministically, as the authors'
+    /// collector). The noisy action is executed (clipped to the box) and stored.
+    pub behaviour_noise: f64,
     pub eval_episodes: usize,
 }
 
@@ -53,6 +61,8 @@ impl Default for ProtocolConfig {
             schedule: "paper".into(),
             stages: None,
             trajectories: 10,
+            min_steps: None,
+            behaviour_noise: 0.0,
             eval_episodes: 10,
         }
     }
@@ -77,6 +87,16 @@ impl Options for ProtocolConfig {
                 "episodes of D_n per stage (1–100)",
             ),
             OptionHelp::new(
+                "min_steps",
+                "integer or unset",
+                "more episodes until D_n has this many steps",
+            ),
+            OptionHelp::new(
+                "behaviour_noise",
+                "float",
+                "σ of Gaussian noise on D_n's actions (0: deterministic)",
+            ),
+            OptionHelp::new(
                 "eval_episodes",
                 "integer",
                 "episodes per evaluation of J_n (1–100)",
@@ -88,7 +108,33 @@ impl Options for ProtocolConfig {
         if !(1..=100).contains(&self.trajectories) || !(1..=100).contains(&self.eval_episodes) {
             return Err("trajectories and eval_episodes must be between 1 and 100".into());
         }
+        if self.min_steps.is_some_and(|m| m == 0 || m > 1_000_000) {
+            return Err("min_steps must be between 1 and 1000000 (or unset)".into());
+        }
+        if !(0.0..=10.0).contains(&self.behaviour_noise) {
+            return Err(format!(
+                "behaviour_noise = {} must be between 0 and 10",
+                self.behaviour_noise
+            ));
+        }
         Ok(())
+    }
+}
+
+impl ProtocolConfig {
+    /// How much D_n holds: `trajectories` episodes, or with `min_steps` more whole episodes
+    /// until that many transitions (at most 100 episodes: reset seeds are spaced 100 apart per
+    /// stage).
+    pub fn dataset_size(&self) -> DatasetSize {
+        DatasetSize {
+            episodes: self.trajectories,
+            min_steps: self.min_steps.unwrap_or(0),
+            max_episodes: if self.min_steps.is_some() {
+                100
+            } else {
+                self.trajectories
+            },
+        }
     }
 }
 

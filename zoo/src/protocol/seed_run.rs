@@ -7,9 +7,25 @@ use super::run_state::{Pi0Result, SeedState, StageResult};
 use super::{Event, ProtocolConfig, RunSpec, pi0_cache, staged};
 use crate::agent::{Agent, StageInfo};
 use crate::error::{Result, io};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+use serl_envs::{Action, Obs};
 use serl_evolutions::{Dataset, Schedule};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+
+/// D_n's behaviour policy: π_n's action, plus N(0, σ²) on every continuous component when
+/// `noise` = σ > 0 (`protocol.behaviour_noise`).
+fn behave(agent: &dyn Agent, o: &Obs, noise: f64, rng: &mut StdRng) -> Result<Action> {
+    let mut a = agent.act(o)?;
+    if let (Action::Continuous(v), true) = (&mut a, noise > 0.0) {
+        for x in v.iter_mut() {
+            *x += (noise * rng.sample::<f64, _>(StandardNormal)) as f32;
+        }
+    }
+    Ok(a)
+}
 
 /// Reset seeds: data and evaluation of a stage never share one (spaced 100 apart per stage).
 fn data_seed(seed: u64, n: usize) -> u64 {
@@ -152,11 +168,13 @@ impl<'a> SeedRun<'a> {
         });
         let mut env = staged(self.spec, self.schedule, n, self.seed)?;
         let (agent, mut err) = (&self.agent, None);
-        let d = Dataset::collect(
+        let noise = self.proto.behaviour_noise;
+        let mut rng = StdRng::seed_from_u64(data_seed(self.seed, n) ^ 0x5eed_b0a7);
+        let d = Dataset::collect_sized(
             &mut env,
-            self.proto.trajectories,
+            self.proto.dataset_size(),
             data_seed(self.seed, n),
-            &mut |o| match agent.act(o) {
+            &mut |o| match behave(agent.as_ref(), o, noise, &mut rng) {
                 Ok(a) => a,
                 Err(e) => {
                     err.get_or_insert(e);
