@@ -6,22 +6,14 @@ use burn::module::Param;
 use burn::tensor::{Tensor, TensorData};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+mod support;
 use serl_algos::backbones::ppo::ActorCritic;
 use serl_algos::backbones::ppo_loss::{
     LN_2PI, LossBatch, LossCoefficients, LossTapes, loss_and_gradients,
 };
 use serl_algos::backbones::wocar_ppo::regulariser;
 use serl_algos::nn::{Activation, Dense, Mlp, MlpConfig, clip_grad_norm, device};
-
-fn close(got: &[f32], want: &[f32], tol: f32, what: &str) {
-    assert_eq!(got.len(), want.len(), "{what}: lengths");
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        assert!(
-            (g - w).abs() <= tol * (1.0 + w.abs()),
-            "{what}[{i}]: {g} vs burn {w}"
-        );
-    }
-}
+use support::close;
 
 fn t2(v: &[f32], r: usize, c: usize) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v.to_vec(), [r, c]), &device().autodiff())

@@ -3,6 +3,8 @@
 
     tools/study_table.py LABEL=RUN[,RUN...] [LABEL=RUN...] [--kappa]
 
+A run still going is read from its seed-*/state.json (its rows say "(running)").
+
 Prints one Markdown row per (label, seed): J_0, J_n / J_0 per stage in % (the component
 policies π^recon and π^off in brackets, as "r/o", where the run evaluated them), optionally κ per
 stage, and the normalised score 100 · (1/N) Σ_n J_n / J_0 (§4.2, as results.json has it); then
@@ -16,8 +18,13 @@ from pathlib import Path
 
 
 def seeds_of(run):
-    r = json.loads((Path(run) / "results.json").read_text())
-    return [s for s in r["seeds"] if s.get("stages")]
+    """The seeds of a finished run (results.json) or of one still going (seed-*/state.json)."""
+    res = Path(run) / "results.json"
+    if res.is_file():
+        seeds = json.loads(res.read_text())["seeds"]
+    else:
+        seeds = [json.loads(p.read_text()) for p in sorted(Path(run).glob("seed-*/state.json"))]
+    return [s for s in seeds if s.get("pi0") and s.get("stages")]
 
 
 def pct(x, j0):
@@ -57,9 +64,9 @@ def main(argv):
                 if kappa:
                     row.append(" / ".join(f"{x['report'].get('kappa', float('nan')):.2f}" for x in st))
                 done = len(st) == n_stages
-                row.append(f"{s['score']:.1f}" if done else "(running)")
+                row.append(f"{s['score']:.1f}" if done and "score" in s else "(running)")
                 print("| " + " | ".join(row) + " |")
-                if done:
+                if done and "score" in s:
                     scores.append(s["score"])
         summary.append((label, scores))
     print()

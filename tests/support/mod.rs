@@ -53,3 +53,14 @@ pub fn num(v: &Value, what: &str) -> f64 {
 pub fn stages(seed: &Value) -> &Vec<Value> {
     seed["stages"].as_array().expect("a stages array")
 }
+
+/// `got` equals `want` element by element to a relative `tol` (f32 outputs checked against burn).
+pub fn close(got: &[f32], want: &[f32], tol: f32, what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: lengths");
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!(
+            (g - w).abs() <= tol * (1.0 + w.abs()),
+            "{what}[{i}]: {g} vs burn {w}"
+        );
+    }
+}

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Copies finished (and in-progress) run summaries and the π_0 cache into the repo.
+D=/work/main/docs/results/lapse/issue13
+mkdir -p $D/runs $D/pi0-cache
+cd /work/ev/runs
+for r in */; do r=${r%/}; [ -f $r/results.json ] || continue
+  t=${r/#lapse-/candidate-}; mkdir -p $D/runs/$t
+  for f in results.json stages.csv config.toml returns.png kappa.png; do [ -f $r/$f ] && cp $r/$f $D/runs/$t/; done
+  [ -f $r.time ] && grep -E "Elapsed|Maximum resident" $r.time > $D/runs/$t/time.txt 2>/dev/null
+done
+cd /work/ev/cache
+for c in */; do c=${c%/}; [ -f $c/done ] && { mkdir -p $D/pi0-cache/$c; cp $c/* $D/pi0-cache/$c/; }; done
+mkdir -p $D/queue; cp /work/ev/jobs-A.txt /work/ev/jobs-B.txt /work/ev/lanes.log /work/ev/lane2.sh /work/ev/sync.sh $D/queue/ 2>/dev/null
