@@ -1,6 +1,6 @@
 //! The SERL protocol end to end through the command line, in the quick preset: a Lapse run with
 //! its outputs, determinism for a seed (a second run from the cached π_0 gives the same numbers),
-//! resuming after an interruption between phases and after a kill during π_0's pretraining, refusal of a mismatched config and of a corrupt
+//! resuming after an interruption between phases and after a kill during π_0's pretraining, two runs needing one π_0 at once (trained once, under the cache lock; a killed holder never blocks), refusal of a mismatched config and of a corrupt
 //! checkpoint, and clear errors for unknown algorithms and config keys.
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -273,6 +273,78 @@ fn d_n_sized_in_steps_and_collected_with_behaviour_noise() {
     assert!(gap > 1e-4 && gap < 5.0 * 0.2 * ad as f32, "{gap}");
     assert_eq!(d0("size-noise-2", &["protocol.behaviour_noise=0.2"]), noisy);
     let _ = std::fs::remove_dir_all(cache);
+}
+
+#[test]
+fn concurrent_runs_needing_one_pi0_train_it_once() {
+    // Two processes start at once on an empty cache: the lock makes one train π_0 and the other
+    // wait and load it; both then hold the same π_0.
+    let cache = scratch("cache-lock");
+    let outs = [scratch("lock-a"), scratch("lock-b")];
+    let children: Vec<_> = outs
+        .iter()
+        .map(|o| {
+            let mut c = bin();
+            c.args([
+                "--algo", "lapse", "--env", "hopper", "--preset", "quick", "--seeds", "0",
+                "--stages", "1",
+            ])
+            .arg("--out")
+            .arg(o)
+            .arg("--cache")
+            .arg(&cache);
+            c.stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .expect("spawns")
+        })
+        .collect();
+    let pi0: Vec<serde_json::Value> = children
+        .into_iter()
+        .zip(&outs)
+        .map(|(c, o)| {
+            ok(&c.wait_with_output().unwrap());
+            let s = std::fs::read_to_string(o.join("seed-0").join("state.json")).unwrap();
+            serde_json::from_str::<serde_json::Value>(&s).unwrap()["pi0"].clone()
+        })
+        .collect();
+    let cached: Vec<bool> = pi0.iter().map(|p| p["from_cache"] == true).collect();
+    assert_eq!(cached.iter().filter(|c| **c).count(), 1, "{pi0:?}");
+    assert_eq!(pi0[0]["j0"], pi0[1]["j0"], "one π_0");
+    let entries = std::fs::read_dir(&cache).unwrap().count();
+    assert_eq!(entries, 2, "the entry and its lock file, no partial left");
+    // A process killed while it holds the lock (mid-pretraining) leaves no lock that blocks.
+    let (killed, cache2, next) = (
+        scratch("lock-k"),
+        scratch("cache-lock-k"),
+        scratch("lock-n"),
+    );
+    let mut c = bin();
+    c.args([
+        "--algo", "lapse", "--env", "hopper", "--preset", "quick", "--seeds", "0",
+    ])
+    .arg("--out")
+    .arg(&killed)
+    .arg("--cache")
+    .arg(&cache2)
+    .stdout(std::process::Stdio::null())
+    .stderr(std::process::Stdio::null());
+    let mut child = c.spawn().expect("spawns");
+    let t0 = std::time::Instant::now();
+    while !killed.join("seed-0").join("pi0-train").exists() {
+        assert!(t0.elapsed().as_secs() < 120, "pretraining never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let t1 = std::time::Instant::now();
+    ok(&run(&next, &cache2, &["--stages", "1"]));
+    assert!(t1.elapsed().as_secs() < 600);
+    for o in outs.iter().chain([&killed, &next]) {
+        let _ = std::fs::remove_dir_all(o);
+    }
+    let _ = std::fs::remove_dir_all(cache);
+    let _ = std::fs::remove_dir_all(cache2);
 }
 
 #[test]

@@ -2,7 +2,8 @@
 //! seed and a hash (FNV-1a) of the agent's resolved pretraining config
 //! ([`crate::Agent::pretrain_key`]), so that every method and ablation with equal pretraining
 //! reuses one π_0. An entry is complete when its `done` file exists; it is written under a name
-//! of this process and renamed into place, so that a run never reads a half-written entry.
+//! of this process and renamed into place, so that a run never reads a half-written entry, under
+//! a file lock per entry, so that runs needing the same π_0 at once train it once.
 use crate::agent::{Agent, Report};
 use crate::config::fnv1a;
 use crate::error::{Result, io};
@@ -29,6 +30,7 @@ pub fn obtain(
 ) -> Result<(Report, bool)> {
     let (key, cache_dir) = entry(spec, agent, seed);
     let train_dir = seed_dir.join("pi0-train");
+    let _lock = lock(&spec.cache, &key, seed, ui)?;
     if cache_dir.join("done").is_file() {
         // A pretraining of this seed cut short before another run filled the cache.
         let _ = std::fs::remove_dir_all(&train_dir);
@@ -65,6 +67,30 @@ pub fn obtain(
     let _ = std::fs::remove_dir_all(&train_dir);
     copy_curve(&cache_dir, seed_dir);
     Ok((rep, false))
+}
+
+/// Takes `<cache>/<key>.lock` for this process, waiting while another process holds it: runs
+/// that need the same π_0 at once train it once (the first; the others then load its entry). The
+/// lock is the OS's advisory file lock, released when the file is closed — also when the
+/// holding process is killed, so a stale lock never blocks.
+fn lock(cache: &Path, key: &str, seed: u64, ui: &mut dyn FnMut(Event)) -> Result<std::fs::File> {
+    let err = io("locking the π_0 cache");
+    std::fs::create_dir_all(cache).map_err(io("creating the π_0 cache"))?;
+    let path = cache.join(format!("{key}.lock"));
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(io("locking the π_0 cache"))?;
+    if f.try_lock().is_err() {
+        ui(Event::Message(format!(
+            "seed {seed}: waiting for another run training this π_0 ({})",
+            path.display()
+        )));
+        f.lock().map_err(err)?;
+    }
+    Ok(f)
 }
 
 /// Copies π_0's training curve from its cache entry into the seed folder (`pi0-metrics.csv`).
