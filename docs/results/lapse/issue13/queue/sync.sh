@@ -3,8 +3,14 @@
 D=/work/main/docs/results/lapse/issue13
 mkdir -p $D/runs $D/pi0-cache
 cd /work/ev/runs
-for r in */; do r=${r%/}; [ -f $r/results.json ] || continue
-  t=${r/#lapse-/candidate-}; mkdir -p $D/runs/$t
+for r in */; do r=${r%/}; t=${r/#lapse-/candidate-}
+  if [ ! -f $r/results.json ]; then
+    # A run still going: its config and per-seed state (every finished stage's numbers).
+    for s in $r/seed-*/state.json; do [ -f $s ] || continue; sd=$(basename $(dirname $s))
+      mkdir -p $D/runs/$t/$sd; cp $s $D/runs/$t/$sd/; cp $r/config.toml $D/runs/$t/; done
+    continue
+  fi
+  rm -rf $D/runs/$t/seed-*; mkdir -p $D/runs/$t
   for f in results.json stages.csv config.toml returns.png kappa.png; do [ -f $r/$f ] && cp $r/$f $D/runs/$t/; done
   [ -f $r.time ] && grep -E "Elapsed|Maximum resident" $r.time > $D/runs/$t/time.txt 2>/dev/null
 done
