@@ -276,6 +276,37 @@ fn d_n_sized_in_steps_and_collected_with_behaviour_noise() {
 }
 
 #[test]
+fn j0_over_its_own_number_of_episodes() {
+    // `protocol.j0_episodes`: J_0 over K episodes from the same reset seeds; K = eval_episodes
+    // (the quick preset's 2) gives the default's J_0 exactly, K = 6 another estimate.
+    let cache = scratch("cache-j0");
+    let j0 = |name: &str, set: &[&str]| {
+        let out = scratch(name);
+        let mut extra = vec!["--stages", "1"];
+        for s in set {
+            extra.extend(["--set", s]);
+        }
+        ok(&run(&out, &cache, &extra));
+        let s = std::fs::read_to_string(out.join("seed-0").join("state.json")).unwrap();
+        let _ = std::fs::remove_dir_all(out);
+        serde_json::from_str::<serde_json::Value>(&s).unwrap()["pi0"]["j0"]
+            .as_f64()
+            .unwrap()
+    };
+    let plain = j0("j0-plain", &[]);
+    assert_eq!(j0("j0-2", &["protocol.j0_episodes=2"]), plain);
+    assert_ne!(j0("j0-6", &["protocol.j0_episodes=6"]), plain);
+    let o = run(
+        &scratch("j0-bad"),
+        &cache,
+        &["--set", "protocol.j0_episodes=0"],
+    );
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("j0_episodes"));
+    let _ = std::fs::remove_dir_all(cache);
+}
+
+#[test]
 fn concurrent_runs_needing_one_pi0_train_it_once() {
     // Two processes start at once on an empty cache: the lock makes one train π_0 and the other
     // wait and load it; both then hold the same π_0.

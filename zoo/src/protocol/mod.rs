@@ -53,6 +53,9 @@ pub struct ProtocolConfig {
     /// collector). The noisy action is executed (clipped to the box) and stored.
     pub behaviour_noise: f64,
     pub eval_episodes: usize,
+    /// Episodes of J_0(π_0), the normaliser of every score (unset: `eval_episodes`, the paper's
+    /// protocol). A 10-episode J_0 of a π_0 that falls now and then is a noisy normaliser.
+    pub j0_episodes: Option<usize>,
 }
 
 impl Default for ProtocolConfig {
@@ -64,6 +67,7 @@ impl Default for ProtocolConfig {
             min_steps: None,
             behaviour_noise: 0.0,
             eval_episodes: 10,
+            j0_episodes: None,
         }
     }
 }
@@ -101,12 +105,20 @@ impl Options for ProtocolConfig {
                 "integer",
                 "episodes per evaluation of J_n (1–100)",
             ),
+            OptionHelp::new(
+                "j0_episodes",
+                "integer or unset",
+                "episodes of J_0 (1–100; unset: eval_episodes)",
+            ),
         ]
     }
     fn validate(&self) -> std::result::Result<(), String> {
         // Reset seeds are spaced 100 apart per stage (data and evaluation never share one).
         if !(1..=100).contains(&self.trajectories) || !(1..=100).contains(&self.eval_episodes) {
             return Err("trajectories and eval_episodes must be between 1 and 100".into());
+        }
+        if self.j0_episodes.is_some_and(|k| !(1..=100).contains(&k)) {
+            return Err("j0_episodes must be between 1 and 100 (or unset)".into());
         }
         if self.min_steps.is_some_and(|m| m == 0 || m > 1_000_000) {
             return Err("min_steps must be between 1 and 1000000 (or unset)".into());

@@ -132,7 +132,7 @@ impl<'a> SeedRun<'a> {
         let agent = &self.agent;
         let r = returns(
             &mut env,
-            self.proto.eval_episodes,
+            self.proto.j0_episodes.unwrap_or(self.proto.eval_episodes),
             eval_seed(seed, 0),
             &|o| agent.act(o),
         )?;
