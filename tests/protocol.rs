@@ -15,7 +15,8 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
-fn run(out: &Path, cache: &Path, extra: &[&str]) -> std::process::Output {
+/// A quick Lapse run of seed 0 on Hopper into `out`, π_0 from / into `cache`.
+fn command(out: &Path, cache: &Path, extra: &[&str]) -> Command {
     let mut c = bin();
     c.args([
         "--algo", "lapse", "--env", "hopper", "--preset", "quick", "--seeds", "0",
@@ -25,7 +26,25 @@ fn run(out: &Path, cache: &Path, extra: &[&str]) -> std::process::Output {
     .arg("--cache")
     .arg(cache)
     .args(extra);
-    c.output().expect("runs")
+    c
+}
+
+fn run(out: &Path, cache: &Path, extra: &[&str]) -> std::process::Output {
+    command(out, cache, extra).output().expect("runs")
+}
+
+/// A one-stage quick run with `--set`s in a scratch folder `name`; `read` takes what it needs
+/// from the finished folder before the folder is removed.
+fn one_stage<T>(name: &str, cache: &Path, sets: &[&str], read: impl FnOnce(&Path) -> T) -> T {
+    let out = scratch(name);
+    let mut extra = vec!["--stages", "1"];
+    for s in sets {
+        extra.extend(["--set", s]);
+    }
+    ok(&run(&out, cache, &extra));
+    let v = read(&out);
+    let _ = std::fs::remove_dir_all(out);
+    v
 }
 
 fn ok(o: &std::process::Output) {
@@ -244,15 +263,9 @@ fn d_n_sized_in_steps_and_collected_with_behaviour_noise() {
     // seeded Gaussian noise; the same seed gives the same D_0.
     let cache = scratch("cache-size");
     let d0 = |name: &str, set: &[&str]| {
-        let out = scratch(name);
-        let mut extra = vec!["--stages", "1"];
-        for s in set {
-            extra.extend(["--set", s]);
-        }
-        ok(&run(&out, &cache, &extra));
-        let d = serl_evolutions::Dataset::load(&out.join("seed-0").join("data-0.npz")).unwrap();
-        let _ = std::fs::remove_dir_all(out);
-        d
+        one_stage(name, &cache, set, |out| {
+            serl_evolutions::Dataset::load(&out.join("seed-0").join("data-0.npz")).unwrap()
+        })
     };
     let plain = d0("size-plain", &[]);
     let sized = d0("size-steps", &["protocol.min_steps=400"]);
@@ -281,17 +294,12 @@ fn j0_over_its_own_number_of_episodes() {
     // (the quick preset's 2) gives the default's J_0 exactly, K = 6 another estimate.
     let cache = scratch("cache-j0");
     let j0 = |name: &str, set: &[&str]| {
-        let out = scratch(name);
-        let mut extra = vec!["--stages", "1"];
-        for s in set {
-            extra.extend(["--set", s]);
-        }
-        ok(&run(&out, &cache, &extra));
-        let s = std::fs::read_to_string(out.join("seed-0").join("state.json")).unwrap();
-        let _ = std::fs::remove_dir_all(out);
-        serde_json::from_str::<serde_json::Value>(&s).unwrap()["pi0"]["j0"]
-            .as_f64()
-            .unwrap()
+        one_stage(name, &cache, set, |out| {
+            let s = std::fs::read_to_string(out.join("seed-0").join("state.json")).unwrap();
+            serde_json::from_str::<serde_json::Value>(&s).unwrap()["pi0"]["j0"]
+                .as_f64()
+                .unwrap()
+        })
     };
     let plain = j0("j0-plain", &[]);
     assert_eq!(j0("j0-2", &["protocol.j0_episodes=2"]), plain);
@@ -315,16 +323,8 @@ fn concurrent_runs_needing_one_pi0_train_it_once() {
     let children: Vec<_> = outs
         .iter()
         .map(|o| {
-            let mut c = bin();
-            c.args([
-                "--algo", "lapse", "--env", "hopper", "--preset", "quick", "--seeds", "0",
-                "--stages", "1",
-            ])
-            .arg("--out")
-            .arg(o)
-            .arg("--cache")
-            .arg(&cache);
-            c.stdout(std::process::Stdio::piped())
+            command(o, &cache, &["--stages", "1"])
+                .stdout(std::process::Stdio::piped())
                 .stderr(std::process::Stdio::piped())
                 .spawn()
                 .expect("spawns")
@@ -350,17 +350,11 @@ fn concurrent_runs_needing_one_pi0_train_it_once() {
         scratch("cache-lock-k"),
         scratch("lock-n"),
     );
-    let mut c = bin();
-    c.args([
-        "--algo", "lapse", "--env", "hopper", "--preset", "quick", "--seeds", "0",
-    ])
-    .arg("--out")
-    .arg(&killed)
-    .arg("--cache")
-    .arg(&cache2)
-    .stdout(std::process::Stdio::null())
-    .stderr(std::process::Stdio::null());
-    let mut child = c.spawn().expect("spawns");
+    let mut child = command(&killed, &cache2, &[])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawns");
     let t0 = std::time::Instant::now();
     while !killed.join("seed-0").join("pi0-train").exists() {
         assert!(t0.elapsed().as_secs() < 120, "pretraining never started");
