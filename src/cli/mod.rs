@@ -5,6 +5,7 @@ mod env_cmd;
 mod plot_cmd;
 mod plugin_cmd;
 pub mod run_cmd;
+mod sweep_cmd;
 mod train_cmd;
 
 use clap::{Arg, ArgAction, ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -17,6 +18,7 @@ use clap::{Arg, ArgAction, ArgMatches, CommandFactory, FromArgMatches, Parser, S
 ///   serl-bench --algo lapse --env hopper --no-recon          (a method's switches: see "Method switches" below)
 ///   serl-bench describe lapse                                (every option of a method, with its default)
 ///   serl-bench report runs/lapse-hopper runs/offline-hopper --plot table.png
+///   serl-bench sweep configs/sweeps/table1-mujoco.toml --jobs 2   (a grid of runs, resumable)
 ///
 /// Other examples:
 ///   serl-bench env list
@@ -60,6 +62,8 @@ pub enum Command {
     Train(train_cmd::TrainArgs),
     /// Evaluate a saved policy with deterministic actions.
     Eval(train_cmd::EvalArgs),
+    /// A grid of runs (methods × tasks × seeds) from a spec file, N at a time, resumable.
+    Sweep(sweep_cmd::SweepArgs),
     /// Table 1 style Markdown table (mean ± std of the normalised score) of finished run folders.
     Report(run_cmd::ReportArgs),
     /// Plot learning curves of run folders (metrics.csv) as a PNG; seeds of one algo+env merged into mean ± std.
@@ -170,6 +174,7 @@ pub fn run_with(zoo: &serl_zoo::Zoo, cli: Cli) -> anyhow::Result<()> {
     };
     match command {
         Command::Report(a) => run_cmd::report(&a),
+        Command::Sweep(a) => sweep_cmd::run(zoo, &a),
         Command::Describe { algo } => describe_cmd::describe(zoo, &algo),
         Command::List {
             what: ListWhat::Algos,

@@ -82,8 +82,9 @@ fn timestamp() -> String {
     )
 }
 
-/// Runs the protocol for `a` with the algorithms of `zoo`.
-pub fn run(zoo: &Zoo, a: &RunArgs) -> Result<()> {
+/// The run `a` asks for, checked before any work: the algorithm, the env, the method's switches
+/// and the resolved config (preset, `--config`, `--set`) against the method's schema.
+pub fn prepare(zoo: &Zoo, a: &RunArgs) -> Result<RunSpec> {
     let Some(algo) = a.algo.as_deref() else {
         bail!(
             "give an algorithm: `serl-bench --algo {} --env hopper` (algorithms: {}), or a subcommand (`serl-bench --help`)",
@@ -115,16 +116,23 @@ pub fn run(zoo: &Zoo, a: &RunArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{algo}-{short}-{}", timestamp())));
-    let spec = RunSpec {
+    Ok(RunSpec {
         algo: algo.to_string(),
         label,
         env,
         seeds: a.seeds.clone(),
         preset: a.preset.clone(),
         config,
-        out: out.clone(),
+        out,
         cache: a.cache.clone().unwrap_or_else(protocol::default_cache),
-    };
+    })
+}
+
+/// Runs the protocol for `a` with the algorithms of `zoo`.
+pub fn run(zoo: &Zoo, a: &RunArgs) -> Result<()> {
+    let spec = prepare(zoo, a)?;
+    let (out, algo) = (spec.out.clone(), spec.algo.clone());
+    let algo = algo.as_str();
     println!("run folder: {}", out.display());
     let bar = ProgressBar::new(1000);
     bar.set_style(
@@ -216,6 +224,19 @@ fn ablations(
                 .filter(|m| m.find_ablation(flag).is_some())
                 .map(|m| m.name.as_str())
                 .collect();
+            if owners.is_empty() {
+                let own: Vec<&str> = method.ablations.iter().map(|a| a.flag).collect();
+                bail!(
+                    "unknown switch --{flag}{}; {algo}'s switches: {}",
+                    serl_envs::error::closest(flag, own.clone())
+                        .map(|s| format!(" (did you mean --{s}?)"))
+                        .unwrap_or_default(),
+                    own.iter()
+                        .map(|f| format!("--{f}"))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                );
+            }
             bail!(
                 "--{flag} is an ablation of {}, not of {algo}",
                 owners.join(" and ")
