@@ -19,20 +19,13 @@ const STAGE1_DATA: f64 = -777.125;
 
 /// Forgets everything after stage 1's evaluation and plants the sentinels.
 fn rewind_to_stage_1(seed_dir: &std::path::Path) {
+    support::forget_after_stage_1(seed_dir, 3);
     let path = seed_dir.join("state.json");
     let mut s = read_json(&path);
-    s["data_done"] = json!([0]);
-    s["adapted"].as_array_mut().unwrap().truncate(1);
-    s["stages"].as_array_mut().unwrap().truncate(1);
-    s["score"] = Value::Null;
     s["pi0"]["wall_s"] = json!(PI0_WALL);
     s["stages"][0]["wall_s"] = json!(STAGE1_WALL);
     s["stages"][0]["data_return"] = json!(STAGE1_DATA);
     std::fs::write(&path, serde_json::to_string_pretty(&s).unwrap()).unwrap();
-    for n in [1, 2] {
-        std::fs::remove_file(seed_dir.join(format!("data-{n}.npz"))).unwrap();
-        std::fs::remove_dir_all(seed_dir.join(format!("policy-stage-{}", n + 1))).unwrap();
-    }
 }
 
 /// The numbers of a stage that do not depend on the wall clock.

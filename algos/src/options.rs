@@ -6,7 +6,10 @@
 //! [`Options::validate`]. The zoo uses it to refuse unknown keys with a suggestion, to print
 //! `serl-bench describe ALGO`, and to refuse invalid values such as a zero-width layer before π_0
 //! is trained.
+use crate::backbones::behaviour_cloning::BcConfig;
 use crate::backbones::td3_bc::Td3BcConfig;
+use crate::baselines::fpt::FptConfig;
+use crate::baselines::rl_gan::RlGanConfig;
 use crate::lapse::LapseConfig;
 use crate::lapse::reconstruction::ReconConfig;
 use crate::pi0::PretrainConfig;
@@ -272,6 +275,53 @@ impl Options for LapseConfig {
     }
 }
 
+impl Options for BcConfig {
+    fn help() -> Vec<OptionHelp> {
+        vec![
+            OptionHelp::new(
+                "iterations",
+                "integer",
+                "gradient steps of behaviour cloning",
+            ),
+            OptionHelp::new("batch_size", "integer", "states per minibatch"),
+            OptionHelp::new("learning_rate", "float", "Adam's learning rate"),
+            OptionHelp::new("hidden", "[integer]", "hidden widths of the cloned actor"),
+            OptionHelp::new("seed", "integer", "set per stage by the protocol"),
+        ]
+    }
+    fn validate(&self) -> Result<(), String> {
+        check_positive("iterations", self.iterations)?;
+        check_positive("batch_size", self.batch_size)?;
+        check_hidden("hidden", &self.hidden)?;
+        check_rate("learning_rate", self.learning_rate)
+    }
+}
+
+impl Options for RlGanConfig {
+    fn help() -> Vec<OptionHelp> {
+        nested("translation", ReconConfig::help())
+    }
+    fn validate(&self) -> Result<(), String> {
+        self.translation
+            .validate()
+            .map_err(|e| format!("translation.{e}"))
+    }
+}
+
+impl Options for FptConfig {
+    fn help() -> Vec<OptionHelp> {
+        let mut v = nested("translation", ReconConfig::help());
+        v.extend(nested("clone", BcConfig::help()));
+        v
+    }
+    fn validate(&self) -> Result<(), String> {
+        self.translation
+            .validate()
+            .map_err(|e| format!("translation.{e}"))?;
+        self.clone.validate().map_err(|e| format!("clone.{e}"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -313,6 +363,9 @@ mod tests {
         complete::<ReconConfig>();
         complete::<LapseConfig>();
         complete::<PretrainConfig>();
+        complete::<BcConfig>();
+        complete::<RlGanConfig>();
+        complete::<FptConfig>();
     }
 
     #[test]

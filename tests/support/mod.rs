@@ -64,3 +64,20 @@ pub fn close(got: &[f32], want: &[f32], tol: f32, what: &str) {
         );
     }
 }
+
+/// Makes a finished run of `stages` stages look killed during stage 2's data collection: its
+/// seed folder's state.json keeps π_0 and stage 1 only, and the later datasets and policies are
+/// removed. A rerun then loads stage 1's saved policy and redoes the rest.
+pub fn forget_after_stage_1(seed_dir: &Path, stages: usize) {
+    let path = seed_dir.join("state.json");
+    let mut s = read_json(&path);
+    s["data_done"] = serde_json::json!([0]);
+    s["adapted"].as_array_mut().unwrap().truncate(1);
+    s["stages"].as_array_mut().unwrap().truncate(1);
+    s["score"] = Value::Null;
+    std::fs::write(&path, serde_json::to_string_pretty(&s).unwrap()).unwrap();
+    for n in 1..stages {
+        std::fs::remove_file(seed_dir.join(format!("data-{n}.npz"))).unwrap();
+        std::fs::remove_dir_all(seed_dir.join(format!("policy-stage-{}", n + 1))).unwrap();
+    }
+}

@@ -10,6 +10,7 @@
 //! - [`ppo_log`]: PPO's per-iteration log row (`metrics.csv`, checkpoints);
 //! - [`ppo_loss`]: PPO's minibatch loss and its hand-written gradient (plain buffers);
 //! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021);
+//! - [`behaviour_cloning`]: a deterministic tanh actor fitted to target actions (FPT's cloning);
 //! - [`train_checkpoint`]: bit-exact resume of interrupted runs: the folder layout, atomic saves and
 //!   the action record, and the [`train_checkpoint::Checkpointable`] trait a trainer implements
 //!   (PPO's loop does).
@@ -20,6 +21,7 @@
 //! `train_checkpoint`;
 //! `wocar_ppo` imports `ppo`, `ppo_hooks` and `train_checkpoint`. π_0 training over these backbones (metrics file,
 //! checkpoint folder, backbone choice) is [`crate::pi0`].
+pub mod behaviour_cloning;
 pub mod ppo;
 pub mod ppo_hooks;
 pub mod ppo_log;

@@ -122,7 +122,9 @@ pub struct Td3BcPolicy {
 }
 
 impl Td3BcPolicy {
-    fn new(
+    /// The policy of a trained actor (raw output, before `max_action · tanh`) and the state
+    /// statistics it was trained with.
+    pub(crate) fn new(
         actor: Dense,
         actor_config: MlpConfig,
         mean: Vec<f32>,

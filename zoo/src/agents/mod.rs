@@ -1,10 +1,12 @@
-//! The built-in methods: Lapse (with its ablations as settings) and the Offline baseline, both on
-//! a Wocar-PPO π_0 ([`pretrain`]). Each is registered with its declaration — typed config
+//! The built-in methods: Lapse (with its ablations as settings), the Offline and FPT baselines on
+//! a Wocar-PPO π_0 ([`pretrain`]), and RL-GAN on a plain-PPO π_0. Each is registered with its declaration — typed config
 //! sections, ablation switches, per-stage columns and charts — the same way a third-party crate
 //! registers its own (examples/plugin_algo.rs).
+pub mod fpt;
 pub mod lapse;
 pub mod offline;
 pub mod pretrain;
+pub mod rl_gan;
 
 use crate::error::Result;
 use crate::method::{Ablation, Method, Section, StageChart};
@@ -74,10 +76,47 @@ pub fn offline_method() -> Method {
     .ablation(NO_ROBUST)
 }
 
+/// The RL-GAN baseline (paper §4.1, B.3).
+pub fn rl_gan_method() -> Method {
+    Method::new(
+        "rl-gan",
+        "RL-GAN baseline (paper B.3): pix2pix translation S_{n+1} → S_n per stage, plain-PPO π_0 reused through all of them",
+        include_str!("../../../configs/rl-gan.toml"),
+        rl_gan::make,
+    )
+    .section(Section::of::<PretrainConfig>("pretrain"))
+    .section(Section::of::<serl_algos::baselines::rl_gan::RlGanConfig>(
+        "rl_gan",
+    ))
+    .column(
+        "translation/final_loss",
+        "g_n's last L1 term (standardised units)",
+    )
+}
+
+/// The FPT baseline (paper §4.1, B.3).
+pub fn fpt_method() -> Method {
+    Method::new(
+        "fpt",
+        "FPT baseline (paper B.3): pix2pix translation per stage, then π_n's actions on translated states cloned into π_{n+1}",
+        include_str!("../../../configs/fpt.toml"),
+        fpt::make,
+    )
+    .section(Section::of::<PretrainConfig>("pretrain"))
+    .section(Section::of::<serl_algos::baselines::fpt::FptConfig>("fpt"))
+    .ablation(NO_ROBUST)
+    .column(
+        "clone/target_gap",
+        "mean squared gap between the cloning targets π_n(g_n(s')) and D_n's actions",
+    )
+}
+
 /// Registers the built-in methods.
 pub fn register(zoo: &mut Zoo) -> Result<()> {
     zoo.register(lapse_method())?;
-    zoo.register(offline_method())
+    zoo.register(offline_method())?;
+    zoo.register(rl_gan_method())?;
+    zoo.register(fpt_method())
 }
 
 impl Zoo {

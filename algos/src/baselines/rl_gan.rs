@@ -1,0 +1,158 @@
+//! RL-GAN (Gamrian & Goldberg 2019, "Transfer Learning for Related Reinforcement Learning Tasks
+//! via Image-to-Image Translation") as the Lapse paper runs it (appendix B.3): the original learns
+//! an unpaired translation (UNIT / CycleGAN) from the target domain to the source domain and reuses
+//! the source policy on translated observations; with D_n's paired observations the paper uses
+//! pix2pix instead. Per stage n, a translator g_n : S_{n+1} → S_n is trained on D_n with
+//!
+//! - the discriminator loss ½[BCE(d(s_{n+1}, s_n), 1) + BCE(d(s_{n+1}, g_n(s_{n+1})), 0)],
+//! - the generator loss BCE(d(s_{n+1}, g_n(s_{n+1})), 1) + λ ‖g_n(s_{n+1}) − s_n‖₁, λ = 100
+//!   ([`super::pix2pix`]),
+//!
+//! and the policy is composed: π_{n+1} = π_n ∘ g_n = π_0 ∘ g_0 ∘ … ∘ g_n. π_0 is a plain PPO
+//! policy ("without robust training", §4.1; the zoo's preset sets `[pretrain] algo = "ppo"`), acting
+//! by its mean.
+use super::paired;
+use crate::backbones::ppo::PpoPolicy;
+use crate::error::{AlgoError, Result};
+use crate::lapse::reconstruction::{self, ReconConfig, Reconstructor};
+use serde::{Deserialize, Serialize};
+use serl_evolutions::Dataset;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+const FORMAT: &str = "serl-bench/rl-gan-policy/1";
+
+/// `[rl_gan]`: the translator's settings (pix2pix's weights by default).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RlGanConfig {
+    pub translation: ReconConfig,
+}
+
+impl Default for RlGanConfig {
+    fn default() -> Self {
+        Self {
+            translation: super::pix2pix(),
+        }
+    }
+}
+
+/// π_0 and the translators g_0 … g_{n-1} of the stages so far.
+pub struct RlGanPolicy {
+    pub pi0: PpoPolicy,
+    pub translators: Vec<Reconstructor>,
+}
+
+impl RlGanPolicy {
+    pub fn new(pi0: PpoPolicy) -> Self {
+        Self {
+            pi0,
+            translators: Vec::new(),
+        }
+    }
+    /// Size of the observations the policy acts on now (S_n's).
+    pub fn obs_dim(&self) -> usize {
+        self.translators
+            .last()
+            .map_or(self.pi0.obs_rms.mean.len(), |g| g.new_dim())
+    }
+    /// s_0 = g_0(… g_{n-1}(s_n)) for an observation of the current stage.
+    pub fn translate(&self, obs: &[f64]) -> Result<Vec<f64>> {
+        let mut s = obs.to_vec();
+        for g in self.translators.iter().rev() {
+            s = g.reconstruct(&s)?;
+        }
+        Ok(s)
+    }
+    /// π_0's mean action on the translated observation.
+    pub fn act(&self, obs: &[f64]) -> Result<Vec<f32>> {
+        if obs.len() != self.obs_dim() {
+            return Err(AlgoError::Invalid(format!(
+                "rl-gan acts on {} values, got {}",
+                self.obs_dim(),
+                obs.len()
+            )));
+        }
+        Ok(self.pi0.mean(&self.translate(obs)?))
+    }
+
+    /// One stage: trains g_n on D_n (seeded by `seed`) and appends it. Reports
+    /// `translation/final_loss` (the last logged L1 term, standardised units).
+    pub fn adapt(
+        &mut self,
+        data: &Dataset,
+        cfg: &RlGanConfig,
+        seed: u64,
+        progress: &mut dyn FnMut(&str, f64),
+    ) -> Result<BTreeMap<String, f64>> {
+        let p = paired(data)?;
+        if p.old_dim != self.obs_dim() {
+            return Err(AlgoError::Invalid(format!(
+                "D_n was collected on {} observations, the policy acts on {}",
+                p.old_dim,
+                self.obs_dim()
+            )));
+        }
+        let rc = ReconConfig {
+            seed,
+            ..cfg.translation.clone()
+        };
+        let (total, every) = (rc.iterations.max(1) as f64, (rc.iterations / 20).max(1));
+        let (g, log) =
+            reconstruction::train(p.new, p.old, p.new_dim, p.old_dim, &rc, every, &mut |r| {
+                progress("translation", r.iteration as f64 / total)
+            })?;
+        self.translators.push(g);
+        let mut report = BTreeMap::new();
+        if let Some(l) = log.last() {
+            report.insert("translation/final_loss".into(), l.recon_loss as f64);
+        }
+        Ok(report)
+    }
+
+    /// Writes `pi0/`, `g-0/` … and `rl_gan.json` (format, stage count, sizes) into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        self.pi0.save(&dir.join("pi0"))?;
+        for (k, g) in self.translators.iter().enumerate() {
+            g.save(&dir.join(format!("g-{k}")))?;
+        }
+        let dims: Vec<usize> = std::iter::once(self.pi0.obs_rms.mean.len())
+            .chain(self.translators.iter().map(|g| g.new_dim()))
+            .collect();
+        let meta = serde_json::json!({
+            "format": FORMAT, "act_dim": self.pi0.log_std.len(), "obs_dims": dims,
+        });
+        std::fs::write(dir.join("rl_gan.json"), meta.to_string())
+            .map_err(crate::error::io(format!("writing {}", dir.display())))
+    }
+
+    /// Reads a policy saved by [`save`](Self::save).
+    pub fn load(dir: &Path) -> Result<RlGanPolicy> {
+        let bad = |m: String| AlgoError::Checkpoint {
+            path: dir.join("rl_gan.json").display().to_string(),
+            message: m,
+        };
+        let text = std::fs::read_to_string(dir.join("rl_gan.json"))
+            .map_err(|e| bad(format!("cannot read: {e}")))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
+        if v["format"] != FORMAT {
+            return Err(bad(format!("format {}, expected {FORMAT}", v["format"])));
+        }
+        let dims: Vec<usize> = serde_json::from_value(v["obs_dims"].clone())
+            .map_err(|e| bad(format!("corrupt obs_dims: {e}")))?;
+        let act_dim = v["act_dim"]
+            .as_u64()
+            .ok_or_else(|| bad("no act_dim".into()))? as usize;
+        let Some(&d0) = dims.first() else {
+            return Err(bad("no observation sizes".into()));
+        };
+        let pi0 = PpoPolicy::load(&dir.join("pi0"), d0, act_dim)?;
+        let translators = dims
+            .windows(2)
+            .enumerate()
+            .map(|(k, w)| Reconstructor::load(&dir.join(format!("g-{k}")), w[1], w[0]))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(RlGanPolicy { pi0, translators })
+    }
+}
