@@ -9,6 +9,7 @@
 use crate::backbones::behaviour_cloning::BcConfig;
 use crate::backbones::td3_bc::Td3BcConfig;
 use crate::baselines::fpt::FptConfig;
+use crate::baselines::pad::PadConfig;
 use crate::baselines::rl_gan::RlGanConfig;
 use crate::lapse::LapseConfig;
 use crate::lapse::reconstruction::ReconConfig;
@@ -322,6 +323,48 @@ impl Options for FptConfig {
     }
 }
 
+impl Options for PadConfig {
+    fn help() -> Vec<OptionHelp> {
+        vec![
+            OptionHelp::new(
+                "ss_weight",
+                "float",
+                "weight of L_SS beside PPO's loss in M_0 (Eq. 31)",
+            ),
+            OptionHelp::new(
+                "ss_hidden",
+                "[integer]",
+                "hidden widths of the inverse-dynamics head π_s",
+            ),
+            OptionHelp::new(
+                "ss_learning_rate",
+                "float",
+                "π_s's Adam learning rate in M_0",
+            ),
+            OptionHelp::new("iterations", "integer", "encoder steps on L_SS per stage"),
+            OptionHelp::new("batch_size", "integer", "transitions per minibatch"),
+            OptionHelp::new(
+                "learning_rate",
+                "float",
+                "the encoder's Adam learning rate per stage",
+            ),
+        ]
+    }
+    fn validate(&self) -> Result<(), String> {
+        if !(self.ss_weight.is_finite() && self.ss_weight >= 0.0) {
+            return Err(format!(
+                "ss_weight must be finite and ≥ 0, got {}",
+                self.ss_weight
+            ));
+        }
+        check_hidden("ss_hidden", &self.ss_hidden)?;
+        check_rate("ss_learning_rate", self.ss_learning_rate)?;
+        check_positive("iterations", self.iterations)?;
+        check_positive("batch_size", self.batch_size)?;
+        check_rate("learning_rate", self.learning_rate)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -366,6 +409,7 @@ mod tests {
         complete::<BcConfig>();
         complete::<RlGanConfig>();
         complete::<FptConfig>();
+        complete::<PadConfig>();
     }
 
     #[test]

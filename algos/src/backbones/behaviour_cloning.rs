@@ -72,7 +72,7 @@ pub fn train(
         ));
     }
     let _ftz = dense::FlushSubnormals::new();
-    let (mean, std) = statistics(obs, obs_dim);
+    let (mean, std) = crate::lapse::reconstruction::stats(obs, obs_dim);
     let x: Vec<f32> = obs
         .chunks(obs_dim)
         .flat_map(|r| {
@@ -124,24 +124,6 @@ pub fn train(
         }
     }
     Ok(Td3BcPolicy::new(net, actor_cfg, mean, std, max_action))
-}
-
-/// Per-dimension mean and std (+1e-3) of `rows`.
-fn statistics(rows: &[f64], d: usize) -> (Vec<f32>, Vec<f32>) {
-    let n = (rows.len() / d) as f64;
-    let mut mean = vec![0f64; d];
-    rows.chunks(d)
-        .for_each(|r| mean.iter_mut().zip(r).for_each(|(m, v)| *m += v / n));
-    let mut var = vec![0f64; d];
-    rows.chunks(d).for_each(|r| {
-        var.iter_mut()
-            .zip(r.iter().zip(&mean))
-            .for_each(|(s, (v, m))| *s += (v - m).powi(2) / n)
-    });
-    (
-        mean.iter().map(|m| *m as f32).collect(),
-        var.iter().map(|v| (v.sqrt() + 1e-3) as f32).collect(),
-    )
 }
 
 #[cfg(test)]

@@ -4,13 +4,16 @@
 //! - [`rl_gan`]: RL-GAN (Gamrian & Goldberg 2019) as the paper runs it — a pix2pix translation
 //!   S_{n+1} → S_n per stage, the non-robust π_0 reused through all of them;
 //! - [`fpt`]: FPT (Shukla et al. 2023) as the paper runs it — the same translation, then the
-//!   previous policy's actions on translated observations cloned into a new policy on S_{n+1}.
+//!   previous policy's actions on translated observations cloned into a new policy on S_{n+1};
+//! - [`pad`]: PAD (Hansen et al. 2021) — PPO with an inverse-dynamics head in M_0, then the
+//!   encoder alone fine-tuned on that self-supervised loss over D_n (Eq. 31).
 //!
 //! Both translate with Lapse's conditional GAN ([`crate::lapse::reconstruction`], itself pix2pix
 //! in form) at pix2pix's own loss weights ([`pix2pix`]). Image observations and discrete actions
 //! arrive with the pixel games: there the translator becomes a convolutional generator and the
 //! cloned actor a classifier; the agents refuse images with a clear error until then.
 pub mod fpt;
+pub mod pad;
 pub mod rl_gan;
 
 use crate::error::{AlgoError, Result};

@@ -281,7 +281,7 @@ fn t2(v: Vec<f32>, r: usize, c: usize, d: &Device) -> Tensor<2> {
 }
 
 /// Per-dimension mean and standard deviation + 1e-3 of `rows` (`d` values each), in f64.
-fn stats(rows: &[f64], d: usize) -> (Vec<f32>, Vec<f32>) {
+pub(crate) fn stats(rows: &[f64], d: usize) -> (Vec<f32>, Vec<f32>) {
     let n = (rows.len() / d) as f64;
     let mut mean = vec![0f64; d];
     for r in rows.chunks(d) {

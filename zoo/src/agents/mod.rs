@@ -1,10 +1,11 @@
 //! The built-in methods: Lapse (with its ablations as settings), the Offline and FPT baselines on
-//! a Wocar-PPO π_0 ([`pretrain`]), and RL-GAN on a plain-PPO π_0. Each is registered with its declaration — typed config
+//! a Wocar-PPO π_0 ([`pretrain`]), RL-GAN and PAD on plain-PPO π_0s. Each is registered with its declaration — typed config
 //! sections, ablation switches, per-stage columns and charts — the same way a third-party crate
 //! registers its own (examples/plugin_algo.rs).
 pub mod fpt;
 pub mod lapse;
 pub mod offline;
+pub mod pad;
 pub mod pretrain;
 pub mod rl_gan;
 
@@ -111,12 +112,26 @@ pub fn fpt_method() -> Method {
     )
 }
 
+/// The PAD baseline (paper §4.1, B.3, Eq. 31).
+pub fn pad_method() -> Method {
+    Method::new(
+        "pad",
+        "PAD baseline (paper B.3): PPO + inverse-dynamics loss in M_0, then the encoder alone trained on that loss over D_n",
+        include_str!("../../../configs/pad.toml"),
+        pad::make,
+    )
+    .section(Section::of::<PretrainConfig>("pretrain"))
+    .section(Section::of::<serl_algos::baselines::pad::PadConfig>("pad"))
+    .column("ss/final_loss", "L_SS at the end of the stage's encoder training")
+}
+
 /// Registers the built-in methods.
 pub fn register(zoo: &mut Zoo) -> Result<()> {
     zoo.register(lapse_method())?;
     zoo.register(offline_method())?;
     zoo.register(rl_gan_method())?;
-    zoo.register(fpt_method())
+    zoo.register(fpt_method())?;
+    zoo.register(pad_method())
 }
 
 impl Zoo {

@@ -16,4 +16,4 @@ for r in */; do r=${r%/}; t=${r/#lapse-/candidate-}
 done
 cd /work/ev/cache
 for c in */; do c=${c%/}; [ -f $c/done ] && { mkdir -p $D/pi0-cache/$c; cp $c/* $D/pi0-cache/$c/; }; done
-mkdir -p $D/queue; cp /work/ev/jobs-A.txt /work/ev/jobs-B.txt /work/ev/lanes.log /work/ev/lane2.sh /work/ev/sync.sh $D/queue/ 2>/dev/null
+mkdir -p $D/queue; cp /work/ev/jobs-all.txt /work/ev/lanes.log /work/ev/lane2.sh /work/ev/sync.sh $D/queue/ 2>/dev/null
