@@ -168,6 +168,107 @@ impl ScoreTable {
         }
     }
 
+    /// The paper's column order (Table 1): its methods first, in its order, then any other label.
+    pub fn table1_labels(&self) -> Vec<String> {
+        const PAPER: [&str; 7] = ["rl-gan", "lusr", "pad", "offline", "fpt", "cup", "lapse"];
+        let mut v: Vec<String> = PAPER
+            .iter()
+            .filter(|p| self.labels.iter().any(|l| l == *p))
+            .map(|p| p.to_string())
+            .collect();
+        v.extend(
+            self.labels
+                .iter()
+                .filter(|l| !PAPER.contains(&l.as_str()))
+                .cloned(),
+        );
+        v
+    }
+
+    /// Table 1 as the paper prints it: a row per task and an `Overall` row (the mean over the
+    /// tasks a method ran), a column per method in the paper's order, `mean ± std (n)` with the
+    /// best mean of each row in bold and the paper's number below it in the same cell.
+    pub fn table1_markdown(&self, paper: &References) -> String {
+        let labels = self.table1_labels();
+        let mut out = format!(
+            "| Task | {} |\n|---|{}\n",
+            labels.join(" | "),
+            "---|".repeat(labels.len())
+        );
+        for e in &self.envs {
+            let stats: Vec<Option<(f64, f64, usize)>> =
+                labels.iter().map(|l| self.stat(e, l)).collect();
+            let best = stats
+                .iter()
+                .flatten()
+                .map(|s| s.0)
+                .fold(f64::NEG_INFINITY, f64::max);
+            let cells: Vec<String> = labels
+                .iter()
+                .zip(&stats)
+                .map(|(l, st)| {
+                    let ours = match st {
+                        Some((m, s, n)) => {
+                            let v = if *n > 1 {
+                                format!("{m:.2} ± {s:.2}")
+                            } else {
+                                format!("{m:.2}")
+                            };
+                            if *m == best {
+                                format!("**{v}** ({n})")
+                            } else {
+                                format!("{v} ({n})")
+                            }
+                        }
+                        None => "—".into(),
+                    };
+                    match paper.get(&(e.clone(), l.clone())) {
+                        Some((m, Some(s))) => format!("{ours}<br>paper {m:.2} ± {s:.2}"),
+                        Some((m, None)) => format!("{ours}<br>paper {m:.2}"),
+                        None => ours,
+                    }
+                })
+                .collect();
+            out += &format!("| {e} | {} |\n", cells.join(" | "));
+        }
+        let overall: Vec<String> = labels
+            .iter()
+            .map(|l| {
+                let v: Vec<f64> = self
+                    .envs
+                    .iter()
+                    .filter_map(|e| self.stat(e, l))
+                    .map(|s| s.0)
+                    .collect();
+                if v.is_empty() {
+                    return "—".into();
+                }
+                let m = v.iter().sum::<f64>() / v.len() as f64;
+                let papers: Vec<f64> = self
+                    .envs
+                    .iter()
+                    .filter(|e| self.stat(e, l).is_some())
+                    .filter_map(|e| paper.get(&(e.clone(), l.clone())).map(|r| r.0))
+                    .collect();
+                let theirs = (papers.len() == v.len())
+                    .then(|| {
+                        format!(
+                            "<br>paper {:.2}",
+                            papers.iter().sum::<f64>() / v.len() as f64
+                        )
+                    })
+                    .unwrap_or_default();
+                format!("{m:.2} ({} tasks){theirs}", v.len())
+            })
+            .collect();
+        out += &format!("| Overall | {} |\n", overall.join(" | "));
+        out += "\nCells: normalised score 100 · mean_n J_n/J_0 over the stages, mean ± sample std (n − 1) over \
+                seeds, (number of seeds); the best mean of each row in bold; below it the paper's Table 1 \
+                (5 seeds; the kind of its ± is not stated). Overall: the mean over the tasks the method ran \
+                (the paper's over the same tasks).\n";
+        out + &self.stages_markdown()
+    }
+
     /// J_n/J_0 (%) per stage, mean over seeds: one row per (task, label).
     fn stages_markdown(&self) -> String {
         let rows: Vec<(String, String, Vec<f64>)> = self
@@ -317,5 +418,44 @@ mod tests {
             &run("Hopper-v5", "offline", &[(1, 5.0)]),
         )
         .unwrap();
+    }
+
+    #[test]
+    fn table1_orders_columns_as_the_paper_bolds_the_best_and_averages_overall() {
+        let mut t = ScoreTable::default();
+        t.add(
+            Path::new("a"),
+            &run("Hopper-v5", "lapse", &[(0, 80.0), (1, 90.0)]),
+        )
+        .unwrap();
+        t.add(Path::new("b"), &run("Hopper-v5", "fpt", &[(0, 95.0)]))
+            .unwrap();
+        t.add(Path::new("c"), &run("Ant-v5", "lapse", &[(0, 70.0)]))
+            .unwrap();
+        t.add(Path::new("d"), &run("Hopper-v5", "mine", &[(0, 10.0)]))
+            .unwrap();
+        assert_eq!(t.table1_labels(), ["fpt", "lapse", "mine"]);
+        let md = t.table1_markdown(&references(PAPER_TABLE1).unwrap());
+        let hopper = md
+            .lines()
+            .find(|l| l.starts_with("| Hopper-v5 | "))
+            .unwrap();
+        assert!(
+            hopper.contains("**95.00** (1)<br>paper 78.94 ± 23.18"),
+            "{hopper}"
+        );
+        assert!(
+            hopper.contains("85.00 ± 7.07 (2)<br>paper 98.89 ± 3.09"),
+            "{hopper}"
+        );
+        let ant = md.lines().find(|l| l.starts_with("| Ant-v5 | ")).unwrap();
+        assert!(ant.starts_with("| Ant-v5 | —<br>paper 38.39 ± 5.31 | **70.00** (1)"), "{ant}");
+        let overall = md.lines().find(|l| l.starts_with("| Overall | ")).unwrap();
+        // lapse: (85 + 70) / 2 over two tasks; the paper's (98.89 + 84.02) / 2 = 91.455 (91.45 in f64).
+        assert!(
+            overall.contains("77.50 (2 tasks)<br>paper 91.45"),
+            "{overall}"
+        );
+        assert!(overall.contains("10.00 (1 tasks) |"), "{overall}");
     }
 }
