@@ -250,14 +250,14 @@ impl ScoreTable {
                     .filter(|e| self.stat(e, l).is_some())
                     .filter_map(|e| paper.get(&(e.clone(), l.clone())).map(|r| r.0))
                     .collect();
-                let theirs = (papers.len() == v.len())
-                    .then(|| {
-                        format!(
-                            "<br>paper {:.2}",
-                            papers.iter().sum::<f64>() / v.len() as f64
-                        )
-                    })
-                    .unwrap_or_default();
+                let theirs = if papers.len() == v.len() {
+                    format!(
+                        "<br>paper {:.2}",
+                        papers.iter().sum::<f64>() / v.len() as f64
+                    )
+                } else {
+                    String::new()
+                };
                 format!("{m:.2} ({} tasks){theirs}", v.len())
             })
             .collect();
@@ -449,7 +449,10 @@ mod tests {
             "{hopper}"
         );
         let ant = md.lines().find(|l| l.starts_with("| Ant-v5 | ")).unwrap();
-        assert!(ant.starts_with("| Ant-v5 | —<br>paper 38.39 ± 5.31 | **70.00** (1)"), "{ant}");
+        assert!(
+            ant.starts_with("| Ant-v5 | —<br>paper 38.39 ± 5.31 | **70.00** (1)"),
+            "{ant}"
+        );
         let overall = md.lines().find(|l| l.starts_with("| Overall | ")).unwrap();
         // lapse: (85 + 70) / 2 over two tasks; the paper's (98.89 + 84.02) / 2 = 91.455 (91.45 in f64).
         assert!(

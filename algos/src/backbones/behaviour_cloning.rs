@@ -41,19 +41,31 @@ impl Default for BcConfig {
     }
 }
 
-/// Fits an actor on `obs` (`obs_dim` values per row, raw units) to `targets` (`act_dim` per row).
-/// `on_log` hears (iteration, mean loss since the last call) every `log_every` iterations.
+/// What is cloned: states (`obs_dim` values per row, raw units) and their target actions
+/// (`act_dim` per row).
+pub struct Demonstrations<'a> {
+    pub obs: &'a [f64],
+    pub targets: &'a [f32],
+    pub obs_dim: usize,
+    pub act_dim: usize,
+}
+
+/// Fits an actor to `demos`, actions bounded by ±`max_action`. `on_log` hears (iteration, mean
+/// loss since the last call) every `log_every` iterations.
 pub fn train(
-    obs: &[f64],
-    targets: &[f32],
-    obs_dim: usize,
-    act_dim: usize,
+    demos: &Demonstrations,
     max_action: f32,
     cfg: &BcConfig,
     log_every: usize,
     on_log: &mut dyn FnMut(usize, f32),
 ) -> Result<Td3BcPolicy> {
-    let n = if obs_dim == 0 { 0 } else { obs.len() / obs_dim };
+    let Demonstrations {
+        obs,
+        targets,
+        obs_dim,
+        act_dim,
+    } = *demos;
+    let n = obs.len().checked_div(obs_dim).unwrap_or(0);
     if n < 2 || obs.len() != n * obs_dim || targets.len() != n * act_dim || act_dim == 0 {
         return Err(AlgoError::Invalid(format!(
             "behaviour cloning needs ≥ 2 rows of states and target actions (got {} state and {} action values for {obs_dim}/{act_dim} per row)",
@@ -130,6 +142,15 @@ pub fn train(
 mod tests {
     use super::*;
 
+    fn demos<'a>(obs: &'a [f64], targets: &'a [f32], od: usize, ad: usize) -> Demonstrations<'a> {
+        Demonstrations {
+            obs,
+            targets,
+            obs_dim: od,
+            act_dim: ad,
+        }
+    }
+
     /// A linear target inside the box is learned: the cloned actor's error falls far below the
     /// targets' spread, targets outside the box are met at its edge, and a seed repeats exactly.
     #[test]
@@ -149,11 +170,9 @@ mod tests {
             hidden: vec![32, 32],
             seed: 1,
         };
+        let d = demos(&obs, &targets, od, 2);
         let mut losses = Vec::new();
-        let p = train(&obs, &targets, od, 2, 1.0, &cfg, 500, &mut |_, l| {
-            losses.push(l)
-        })
-        .unwrap();
+        let p = train(&d, 1.0, &cfg, 500, &mut |_, l| losses.push(l)).unwrap();
         let err: f64 = obs
             .chunks(od)
             .zip(targets.chunks(2))
@@ -167,24 +186,22 @@ mod tests {
         );
         assert_eq!(losses.len(), 3);
         assert!(losses[2] < losses[0], "{losses:?}");
-        let q = train(&obs, &targets, od, 2, 1.0, &cfg, 0, &mut |_, _| {}).unwrap();
+        let q = train(&d, 1.0, &cfg, 0, &mut |_, _| {}).unwrap();
         assert_eq!(p.act(&obs[..od]), q.act(&obs[..od]));
     }
 
     #[test]
     fn bad_inputs_are_refused() {
         let cfg = BcConfig::default();
-        assert!(train(&[0.0; 3], &[0.0], 3, 1, 1.0, &cfg, 0, &mut |_, _| {}).is_err());
+        let none = &mut |_: usize, _: f32| {};
+        assert!(train(&demos(&[0.0; 3], &[0.0], 3, 1), 1.0, &cfg, 0, none).is_err());
         assert!(
             train(
-                &[0.0, f64::NAN],
-                &[0.0, 0.0],
-                1,
-                1,
+                &demos(&[0.0, f64::NAN], &[0.0, 0.0], 1, 1),
                 1.0,
                 &cfg,
                 0,
-                &mut |_, _| {}
+                none
             )
             .is_err()
         );
@@ -192,18 +209,6 @@ mod tests {
             hidden: vec![0],
             ..BcConfig::default()
         };
-        assert!(
-            train(
-                &[0.0, 1.0],
-                &[0.0, 0.0],
-                1,
-                1,
-                1.0,
-                &zero,
-                0,
-                &mut |_, _| {}
-            )
-            .is_err()
-        );
+        assert!(train(&demos(&[0.0, 1.0], &[0.0, 0.0], 1, 1), 1.0, &zero, 0, none).is_err());
     }
 }

@@ -16,7 +16,7 @@
 //! filter that keeps successful source trajectories is left out: every trajectory of D_n is the
 //! deployed policy's own behaviour.
 use super::paired;
-use crate::backbones::behaviour_cloning::{self, BcConfig};
+use crate::backbones::behaviour_cloning::{self, BcConfig, Demonstrations};
 use crate::backbones::ppo::PpoPolicy;
 use crate::backbones::td3_bc::Td3BcPolicy;
 use crate::error::{AlgoError, Result};
@@ -131,19 +131,16 @@ impl FptPolicy {
         let (total, every) = (bc.iterations.max(1) as f64, (bc.iterations / 20).max(1));
         let act_dim = data.meta.action_dim;
         let mut last = f32::NAN;
-        let cloned = behaviour_cloning::train(
-            p.new,
-            &targets,
-            p.new_dim,
+        let demos = Demonstrations {
+            obs: p.new,
+            targets: &targets,
+            obs_dim: p.new_dim,
             act_dim,
-            ma,
-            &bc,
-            every,
-            &mut |i, l| {
-                last = l;
-                progress("cloning", i as f64 / total)
-            },
-        )?;
+        };
+        let cloned = behaviour_cloning::train(&demos, ma, &bc, every, &mut |i, l| {
+            last = l;
+            progress("cloning", i as f64 / total)
+        })?;
         report.insert("clone/final_loss".into(), last as f64);
         self.cloned = Some(cloned);
         Ok(report)
