@@ -15,18 +15,18 @@
 //! paper does not say which; the same π_0 makes the comparison one of adaptation). The original's
 //! filter that keeps successful source trajectories is left out: every trajectory of D_n is the
 //! deployed policy's own behaviour.
-use super::paired;
 use crate::backbones::behaviour_cloning::{self, BcConfig, Demonstrations};
 use crate::backbones::ppo::PpoPolicy;
 use crate::backbones::td3_bc::Td3BcPolicy;
 use crate::error::{AlgoError, Result};
-use crate::lapse::reconstruction::{self, ReconConfig};
+use crate::lapse::reconstruction::ReconConfig;
 use serde::{Deserialize, Serialize};
 use serl_evolutions::Dataset;
 use std::collections::BTreeMap;
 use std::path::Path;
 
 const FORMAT: &str = "serl-bench/fpt-policy/1";
+const META: &str = "fpt.json";
 
 /// `[fpt]`: the translator (pix2pix's weights) and the cloning.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -91,27 +91,8 @@ impl FptPolicy {
         seed: u64,
         progress: &mut dyn FnMut(&str, f64),
     ) -> Result<BTreeMap<String, f64>> {
-        let p = paired(data)?;
-        if p.old_dim != self.obs_dim() {
-            return Err(AlgoError::Invalid(format!(
-                "D_n was collected on {} observations, the policy acts on {}",
-                p.old_dim,
-                self.obs_dim()
-            )));
-        }
-        let mut report = BTreeMap::new();
-        let rc = ReconConfig {
-            seed,
-            ..cfg.translation.clone()
-        };
-        let (total, every) = (rc.iterations.max(1) as f64, (rc.iterations / 20).max(1));
-        let (g, log) =
-            reconstruction::train(p.new, p.old, p.new_dim, p.old_dim, &rc, every, &mut |r| {
-                progress("translation", r.iteration as f64 / total)
-            })?;
-        if let Some(l) = log.last() {
-            report.insert("translation/final_loss".into(), l.recon_loss as f64);
-        }
+        let (p, g, mut report) =
+            super::translate_stage(data, self.obs_dim(), &cfg.translation, seed, progress)?;
         let ma = self.max_action;
         let mut targets = Vec::with_capacity(data.actions.len());
         for s in g.reconstruct_batch(p.new)?.chunks(p.old_dim) {
@@ -153,29 +134,18 @@ impl FptPolicy {
             c.save(&dir.join("cloned"))?;
         }
         let meta = serde_json::json!({
-            "format": FORMAT,
             "pi0_obs_dim": self.pi0.obs_rms.mean.len(),
             "act_dim": self.pi0.log_std.len(),
             "cloned_obs_dim": self.cloned.as_ref().map(|c| c.obs_dim()),
             "max_action": self.max_action,
         });
-        std::fs::write(dir.join("fpt.json"), meta.to_string())
-            .map_err(crate::error::io(format!("writing {}", dir.display())))
+        super::write_meta(dir, META, FORMAT, meta)
     }
 
     /// Reads a policy saved by [`save`](Self::save).
     pub fn load(dir: &Path) -> Result<FptPolicy> {
-        let bad = |m: String| AlgoError::Checkpoint {
-            path: dir.join("fpt.json").display().to_string(),
-            message: m,
-        };
-        let text = std::fs::read_to_string(dir.join("fpt.json"))
-            .map_err(|e| bad(format!("cannot read: {e}")))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
-        if v["format"] != FORMAT {
-            return Err(bad(format!("format {}, expected {FORMAT}", v["format"])));
-        }
+        let v = super::read_meta(dir, META, FORMAT)?;
+        let bad = |m: String| super::meta_error(&dir.join(META), m);
         let size = |k: &str| {
             v[k].as_u64()
                 .map(|x| x as usize)

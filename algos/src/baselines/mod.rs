@@ -18,8 +18,10 @@ pub mod rl_gan;
 
 use crate::error::{AlgoError, Result};
 use crate::lapse::offline::rows;
-use crate::lapse::reconstruction::ReconConfig;
+use crate::lapse::reconstruction::{self, ReconConfig, Reconstructor};
 use serl_evolutions::Dataset;
+use std::collections::BTreeMap;
+use std::path::Path;
 
 /// pix2pix's weights (Isola et al. 2017, §3.1 and §4): λ = 100 on the L1 term, Adam with learning
 /// rate 2e-4. Kept from Lapse's reconstructor: the MLP generator and discriminator (64-64, the
@@ -61,4 +63,71 @@ pub fn paired(data: &Dataset) -> Result<Paired<'_>> {
         old_dim: old.len() / n,
         new_dim: new.len() / n,
     })
+}
+
+/// A policy folder's metadata file `dir/file` as JSON, refused unless its `format` is `format`.
+/// Errors name the file.
+pub fn read_meta(dir: &Path, file: &str, format: &str) -> Result<serde_json::Value> {
+    let path = dir.join(file);
+    let bad = |m: String| meta_error(&path, m);
+    let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
+    if v["format"] != format {
+        return Err(bad(format!("format {}, expected {format}", v["format"])));
+    }
+    Ok(v)
+}
+
+/// A checkpoint error about `path`.
+pub fn meta_error(path: &Path, message: String) -> AlgoError {
+    AlgoError::Checkpoint {
+        path: path.display().to_string(),
+        message,
+    }
+}
+
+/// Writes `meta` (a JSON object, `format` added) as `dir/file`.
+pub fn write_meta(dir: &Path, file: &str, format: &str, mut meta: serde_json::Value) -> Result<()> {
+    meta["format"] = format.into();
+    std::fs::create_dir_all(dir)
+        .map_err(crate::error::io(format!("creating {}", dir.display())))?;
+    std::fs::write(dir.join(file), meta.to_string()).map_err(crate::error::io(format!(
+        "writing {}",
+        dir.join(file).display()
+    )))
+}
+
+/// One stage's translation g_n : S_{n+1} → S_n, pix2pix on D_n's pairs with `cfg` seeded by
+/// `seed`, after checking that D_n was collected on the `obs_dim` values the policy acts on.
+/// `progress` hears ("translation", fraction). Returns the pairs, g_n and a report holding
+/// `translation/final_loss` (the last logged L1 term, standardised units).
+pub fn translate_stage<'a>(
+    data: &'a Dataset,
+    obs_dim: usize,
+    cfg: &ReconConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<(Paired<'a>, Reconstructor, BTreeMap<String, f64>)> {
+    let p = paired(data)?;
+    if p.old_dim != obs_dim {
+        return Err(AlgoError::Invalid(format!(
+            "D_n was collected on {} observations, the policy acts on {obs_dim}",
+            p.old_dim
+        )));
+    }
+    let rc = ReconConfig {
+        seed,
+        ..cfg.clone()
+    };
+    let (total, every) = (rc.iterations.max(1) as f64, (rc.iterations / 20).max(1));
+    let (g, log) =
+        reconstruction::train(p.new, p.old, p.new_dim, p.old_dim, &rc, every, &mut |r| {
+            progress("translation", r.iteration as f64 / total)
+        })?;
+    let mut report = BTreeMap::new();
+    if let Some(l) = log.last() {
+        report.insert("translation/final_loss".into(), l.recon_loss as f64);
+    }
+    Ok((p, g, report))
 }

@@ -36,6 +36,7 @@ use std::path::Path;
 use std::rc::Rc;
 
 const FORMAT: &str = "serl-bench/pad-policy/1";
+const META: &str = "pad.json";
 
 /// `[pad]`: the self-supervised head and the adaptation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -406,11 +407,10 @@ impl PadPolicy {
             )?;
         }
         let meta = serde_json::json!({
-            "format": FORMAT, "mean": self.mean, "std": self.std, "obs_clip": self.obs_clip,
+            "mean": self.mean, "std": self.std, "obs_clip": self.obs_clip,
             "sizes": self.nets().map(|(_, n)| n.sizes.clone()),
         });
-        std::fs::write(dir.join("pad.json"), meta.to_string())
-            .map_err(crate::error::io(format!("writing {}", dir.display())))
+        super::write_meta(dir, META, FORMAT, meta)
     }
 
     fn nets(&self) -> [(&'static str, &Dense); 3] {
@@ -423,17 +423,8 @@ impl PadPolicy {
 
     /// Reads a policy saved by [`save`](Self::save).
     pub fn load(dir: &Path) -> Result<PadPolicy> {
-        let bad = |m: String| AlgoError::Checkpoint {
-            path: dir.join("pad.json").display().to_string(),
-            message: m,
-        };
-        let text = std::fs::read_to_string(dir.join("pad.json"))
-            .map_err(|e| bad(format!("cannot read: {e}")))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
-        if v["format"] != FORMAT {
-            return Err(bad(format!("format {}, expected {FORMAT}", v["format"])));
-        }
+        let v = super::read_meta(dir, META, FORMAT)?;
+        let bad = |m: String| super::meta_error(&dir.join(META), m);
         let field = |k: &str| {
             serde_json::from_value::<Vec<f32>>(v[k].clone()).map_err(|e| bad(format!("{k}: {e}")))
         };

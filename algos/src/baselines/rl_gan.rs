@@ -11,16 +11,16 @@
 //! and the policy is composed: π_{n+1} = π_n ∘ g_n = π_0 ∘ g_0 ∘ … ∘ g_n. π_0 is a plain PPO
 //! policy ("without robust training", §4.1; the zoo's preset sets `[pretrain] algo = "ppo"`), acting
 //! by its mean.
-use super::paired;
 use crate::backbones::ppo::PpoPolicy;
 use crate::error::{AlgoError, Result};
-use crate::lapse::reconstruction::{self, ReconConfig, Reconstructor};
+use crate::lapse::reconstruction::{ReconConfig, Reconstructor};
 use serde::{Deserialize, Serialize};
 use serl_evolutions::Dataset;
 use std::collections::BTreeMap;
 use std::path::Path;
 
 const FORMAT: &str = "serl-bench/rl-gan-policy/1";
+const META: &str = "rl_gan.json";
 
 /// `[rl_gan]`: the translator's settings (pix2pix's weights by default).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -85,28 +85,9 @@ impl RlGanPolicy {
         seed: u64,
         progress: &mut dyn FnMut(&str, f64),
     ) -> Result<BTreeMap<String, f64>> {
-        let p = paired(data)?;
-        if p.old_dim != self.obs_dim() {
-            return Err(AlgoError::Invalid(format!(
-                "D_n was collected on {} observations, the policy acts on {}",
-                p.old_dim,
-                self.obs_dim()
-            )));
-        }
-        let rc = ReconConfig {
-            seed,
-            ..cfg.translation.clone()
-        };
-        let (total, every) = (rc.iterations.max(1) as f64, (rc.iterations / 20).max(1));
-        let (g, log) =
-            reconstruction::train(p.new, p.old, p.new_dim, p.old_dim, &rc, every, &mut |r| {
-                progress("translation", r.iteration as f64 / total)
-            })?;
+        let (_, g, report) =
+            super::translate_stage(data, self.obs_dim(), &cfg.translation, seed, progress)?;
         self.translators.push(g);
-        let mut report = BTreeMap::new();
-        if let Some(l) = log.last() {
-            report.insert("translation/final_loss".into(), l.recon_loss as f64);
-        }
         Ok(report)
     }
 
@@ -119,26 +100,14 @@ impl RlGanPolicy {
         let dims: Vec<usize> = std::iter::once(self.pi0.obs_rms.mean.len())
             .chain(self.translators.iter().map(|g| g.new_dim()))
             .collect();
-        let meta = serde_json::json!({
-            "format": FORMAT, "act_dim": self.pi0.log_std.len(), "obs_dims": dims,
-        });
-        std::fs::write(dir.join("rl_gan.json"), meta.to_string())
-            .map_err(crate::error::io(format!("writing {}", dir.display())))
+        let meta = serde_json::json!({"act_dim": self.pi0.log_std.len(), "obs_dims": dims});
+        super::write_meta(dir, META, FORMAT, meta)
     }
 
     /// Reads a policy saved by [`save`](Self::save).
     pub fn load(dir: &Path) -> Result<RlGanPolicy> {
-        let bad = |m: String| AlgoError::Checkpoint {
-            path: dir.join("rl_gan.json").display().to_string(),
-            message: m,
-        };
-        let text = std::fs::read_to_string(dir.join("rl_gan.json"))
-            .map_err(|e| bad(format!("cannot read: {e}")))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
-        if v["format"] != FORMAT {
-            return Err(bad(format!("format {}, expected {FORMAT}", v["format"])));
-        }
+        let v = super::read_meta(dir, META, FORMAT)?;
+        let bad = |m: String| super::meta_error(&dir.join(META), m);
         let dims: Vec<usize> = serde_json::from_value(v["obs_dims"].clone())
             .map_err(|e| bad(format!("corrupt obs_dims: {e}")))?;
         let act_dim = v["act_dim"]

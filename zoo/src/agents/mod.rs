@@ -7,6 +7,7 @@ pub mod lapse;
 pub mod offline;
 pub mod pad;
 pub mod pretrain;
+pub mod reuse;
 pub mod rl_gan;
 
 use crate::error::Result;
@@ -83,7 +84,7 @@ pub fn rl_gan_method() -> Method {
         "rl-gan",
         "RL-GAN baseline (paper B.3): pix2pix translation S_{n+1} → S_n per stage, plain-PPO π_0 reused through all of them",
         include_str!("../../../configs/rl-gan.toml"),
-        rl_gan::make,
+        reuse::make::<serl_algos::baselines::rl_gan::RlGanPolicy>,
     )
     .section(Section::of::<PretrainConfig>("pretrain"))
     .section(Section::of::<serl_algos::baselines::rl_gan::RlGanConfig>(
@@ -101,7 +102,7 @@ pub fn fpt_method() -> Method {
         "fpt",
         "FPT baseline (paper B.3): pix2pix translation per stage, then π_n's actions on translated states cloned into π_{n+1}",
         include_str!("../../../configs/fpt.toml"),
-        fpt::make,
+        reuse::make::<serl_algos::baselines::fpt::FptPolicy>,
     )
     .section(Section::of::<PretrainConfig>("pretrain"))
     .section(Section::of::<serl_algos::baselines::fpt::FptConfig>("fpt"))
