@@ -1,9 +1,9 @@
-//! The RL-GAN, FPT and PAD baselines (paper B.3) through the command line, quick preset, Hopper seed 0:
+//! The RL-GAN, FPT, PAD and LUSR baselines (paper B.3) through the command line, quick preset, Hopper seed 0:
 //! each runs the protocol and writes its declared column; a run cut after stage 1 resumes from its
 //! saved stage-1 policy (Agent::load) and gives the uninterrupted run's stage-2 numbers exactly —
 //! the adapted policy survives saving and loading bit for bit; RL-GAN's π_0 is plain PPO (its own
-//! cache entry), PAD's is PPO + its self-supervised head (another), while FPT shares the Wocar-PPO
-//! π_0 of Lapse and Offline.
+//! cache entry), PAD's is PPO + its self-supervised head (another), while FPT and LUSR share the
+//! Wocar-PPO π_0 of Lapse and Offline.
 mod support;
 
 use support::{forget_after_stage_1, ok, quick, read_json, scratch, stages};
@@ -44,12 +44,13 @@ fn run_and_resume(algo: &str, cache: &std::path::Path, column: &str) {
 }
 
 #[test]
-fn rl_gan_fpt_and_pad_run_resume_from_their_saved_policies_and_pick_their_pi0() {
+fn rl_gan_fpt_pad_and_lusr_run_resume_from_their_saved_policies_and_pick_their_pi0() {
     let t0 = std::time::Instant::now();
     let cache = scratch("baseline-cache");
     run_and_resume("rl-gan", &cache, "translation/final_loss");
     run_and_resume("fpt", &cache, "clone/target_gap");
     run_and_resume("pad", &cache, "ss/final_loss");
+    run_and_resume("lusr", &cache, "lusr/cross_loss");
     let mut keys: Vec<String> = std::fs::read_dir(&cache)
         .unwrap()
         .flatten()
@@ -57,7 +58,7 @@ fn rl_gan_fpt_and_pad_run_resume_from_their_saved_policies_and_pick_their_pi0() 
         .map(|e| std::fs::read_to_string(e.path().join("done")).unwrap())
         .collect();
     keys.sort();
-    // Sorted: RL-GAN's plain PPO, FPT's Wocar-PPO, PAD's PPO + π_s ({"pad":…,"pretrain":…}).
+    // Sorted: RL-GAN's plain PPO, FPT's and LUSR's Wocar-PPO, PAD's PPO + π_s ({"pad":…,"pretrain":…}).
     assert_eq!(keys.len(), 3, "{keys:?}");
     assert!(
         keys[0].contains("\"algo\":\"ppo\"") && keys[1].contains("\"wocar-ppo\""),

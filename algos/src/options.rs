@@ -9,6 +9,7 @@
 use crate::backbones::behaviour_cloning::BcConfig;
 use crate::backbones::td3_bc::Td3BcConfig;
 use crate::baselines::fpt::FptConfig;
+use crate::baselines::lusr::LusrConfig;
 use crate::baselines::pad::PadConfig;
 use crate::baselines::rl_gan::RlGanConfig;
 use crate::lapse::LapseConfig;
@@ -365,6 +366,63 @@ impl Options for PadConfig {
     }
 }
 
+impl Options for LusrConfig {
+    fn help() -> Vec<OptionHelp> {
+        let mut v = vec![
+            OptionHelp::new(
+                "content_dim",
+                "integer",
+                "size of the domain-general content code",
+            ),
+            OptionHelp::new(
+                "class_dim",
+                "integer",
+                "size of the domain-specific class code",
+            ),
+            OptionHelp::new(
+                "hidden",
+                "[integer]",
+                "hidden widths of encoders and decoders",
+            ),
+            OptionHelp::new(
+                "beta",
+                "float",
+                "β on the forward loss's KL term (LUSR: 10)",
+            ),
+            OptionHelp::new(
+                "cycle_weight",
+                "float",
+                "weight of the backward (cycle) loss",
+            ),
+            OptionHelp::new("iterations", "integer", "representation steps per stage"),
+            OptionHelp::new("batch_size", "integer", "pairs per minibatch"),
+            OptionHelp::new(
+                "learning_rate",
+                "float",
+                "Adam's learning rate (representation)",
+            ),
+        ];
+        v.extend(nested("policy", Td3BcConfig::help()));
+        v
+    }
+    fn validate(&self) -> Result<(), String> {
+        check_positive("content_dim", self.content_dim)?;
+        check_positive("class_dim", self.class_dim)?;
+        check_hidden("hidden", &self.hidden)?;
+        check_positive("iterations", self.iterations)?;
+        check_positive("batch_size", self.batch_size)?;
+        check_rate("learning_rate", self.learning_rate)?;
+        if !(self.beta.is_finite()
+            && self.beta >= 0.0
+            && self.cycle_weight.is_finite()
+            && self.cycle_weight >= 0.0)
+        {
+            return Err("beta and cycle_weight must be finite and ≥ 0".into());
+        }
+        Options::validate(&self.policy).map_err(|e| format!("policy.{e}"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -410,6 +468,7 @@ mod tests {
         complete::<RlGanConfig>();
         complete::<FptConfig>();
         complete::<PadConfig>();
+        complete::<LusrConfig>();
     }
 
     #[test]

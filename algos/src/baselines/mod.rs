@@ -5,6 +5,8 @@
 //!   S_{n+1} → S_n per stage, the non-robust π_0 reused through all of them;
 //! - [`fpt`]: FPT (Shukla et al. 2023) as the paper runs it — the same translation, then the
 //!   previous policy's actions on translated observations cloned into a new policy on S_{n+1};
+//! - [`lusr`]: LUSR (Xing et al. 2021) — a cycle-consistent VAE over both stages' observations and
+//!   TD3+BC on its domain-general content codes;
 //! - [`pad`]: PAD (Hansen et al. 2021) — PPO with an inverse-dynamics head in M_0, then the
 //!   encoder alone fine-tuned on that self-supervised loss over D_n (Eq. 31).
 //!
@@ -13,6 +15,7 @@
 //! arrive with the pixel games: there the translator becomes a convolutional generator and the
 //! cloned actor a classifier; the agents refuse images with a clear error until then.
 pub mod fpt;
+pub mod lusr;
 pub mod pad;
 pub mod rl_gan;
 

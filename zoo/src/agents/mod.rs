@@ -1,9 +1,10 @@
-//! The built-in methods: Lapse (with its ablations as settings), the Offline and FPT baselines on
+//! The built-in methods: Lapse (with its ablations as settings), the Offline, FPT and LUSR baselines on
 //! a Wocar-PPO π_0 ([`pretrain`]), RL-GAN and PAD on plain-PPO π_0s. Each is registered with its declaration — typed config
 //! sections, ablation switches, per-stage columns and charts — the same way a third-party crate
 //! registers its own (examples/plugin_algo.rs).
 pub mod fpt;
 pub mod lapse;
+pub mod lusr;
 pub mod offline;
 pub mod pad;
 pub mod pretrain;
@@ -126,13 +127,28 @@ pub fn pad_method() -> Method {
     .column("ss/final_loss", "L_SS at the end of the stage's encoder training")
 }
 
+/// The LUSR baseline (paper §4.1, B.3).
+pub fn lusr_method() -> Method {
+    Method::new(
+        "lusr",
+        "LUSR baseline (paper B.3): cycle-consistent VAE over both stages' observations per stage, TD3+BC on its content codes",
+        include_str!("../../../configs/lusr.toml"),
+        reuse::make::<serl_algos::baselines::lusr::LusrPolicy>,
+    )
+    .section(Section::of::<PretrainConfig>("pretrain"))
+    .section(Section::of::<serl_algos::baselines::lusr::LusrConfig>("lusr"))
+    .ablation(NO_ROBUST)
+    .column("lusr/cross_loss", "the paired cross-domain reconstruction error at the stage's end")
+}
+
 /// Registers the built-in methods.
 pub fn register(zoo: &mut Zoo) -> Result<()> {
     zoo.register(lapse_method())?;
     zoo.register(offline_method())?;
     zoo.register(rl_gan_method())?;
     zoo.register(fpt_method())?;
-    zoo.register(pad_method())
+    zoo.register(pad_method())?;
+    zoo.register(lusr_method())
 }
 
 impl Zoo {
