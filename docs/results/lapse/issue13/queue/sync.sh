@@ -4,7 +4,7 @@ D=/work/main/docs/results/lapse/issue13
 mkdir -p $D/runs $D/pi0-cache
 cd /work/ev/runs
 for r in */; do r=${r%/}; t=${r/#lapse-/candidate-}
-  case $r in fpt-*|rlgan-*|pad-*) D=/work/main/docs/results/baselines; t=$r;; *) D=/work/main/docs/results/lapse/issue13;; esac
+  case $r in fpt-*|rlgan-*|pad-*|lusr-*) D=/work/main/docs/results/baselines; t=$r;; *) D=/work/main/docs/results/lapse/issue13;; esac
   mkdir -p $D/runs
   if [ ! -f $r/results.json ]; then
     # A run still going: its config and per-seed state (every finished stage's numbers).
