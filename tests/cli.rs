@@ -207,3 +207,20 @@ fn bad_input_on_the_command_line_is_a_clear_error() {
         "at least 1",
     );
 }
+
+/// Output into a pipe whose reader has gone (`serl-bench describe lapse | head`) ends the program
+/// by SIGPIPE, as other Unix tools, instead of a panic in `println!`. The reading end is closed
+/// before the program has started writing.
+#[test]
+fn a_closed_pipe_ends_quietly() {
+    let mut child = bin()
+        .args(["describe", "lapse"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -97,6 +97,7 @@ pub fn main() -> std::process::ExitCode {
 /// As [`main`], with the algorithms of `zoo`: the entry point for crates that register algorithms
 /// of their own (see examples/plugin_algo.rs).
 pub fn main_with(zoo: serl_zoo::Zoo) -> std::process::ExitCode {
+    default_sigpipe();
     let cli = match parse_from(&zoo, std::env::args_os()) {
         Ok(c) => c,
         Err(e) => e.exit(),
@@ -107,6 +108,16 @@ pub fn main_with(zoo: serl_zoo::Zoo) -> std::process::ExitCode {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// Restores the default action of SIGPIPE (Rust ignores it, so `println!` panics when the reader
+/// closes the pipe): `serl-bench describe lapse | head` then ends quietly, as other Unix tools do.
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to SIG_DFL before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
