@@ -96,9 +96,9 @@ struct RunEntry {
 struct Cell {
     name: String,
     args: Vec<String>,
-    /// The π_0 cache entry it needs (cells with equal entries pretrain once).
+    /// The π_0 cache entry folder it needs (cells with equal entries pretrain once).
     #[serde(skip)]
-    pi0: String,
+    pi0: PathBuf,
 }
 
 /// `sweep.json` in the sweep folder: every cell ever run there with its arguments.
@@ -213,7 +213,7 @@ fn cells(zoo: &Zoo, spec: &Spec, out: &Path, cache: &Path) -> Result<Vec<Cell>> 
                 let agent = zoo
                     .make(&r.algo, &prepared.config, &prepared.env)
                     .with_context(ctx)?;
-                let (pi0, _) = serl_zoo::protocol::pi0_cache::entry(&prepared, &*agent, seed);
+                let (_, pi0) = serl_zoo::protocol::pi0_cache::entry(&prepared, &*agent, seed);
                 if cells.iter().any(|c| c.name == name) {
                     bail!(
                         "{}: a second run named `{name}` (give each [[run]] its own `name`)",
@@ -380,11 +380,7 @@ fn activity(out: &Path, c: &Cell, since: Instant) -> String {
 /// pretraining held back until that entry exists. Returns the names of the failed cells.
 fn execute(out: &Path, cells: &[Cell], jobs: usize) -> Result<Vec<String>> {
     let exe = std::env::current_exe().context("locating the serl-bench executable")?;
-    let cache_done = |c: &Cell| {
-        let i = c.args.iter().position(|a| a == "--cache");
-        i.and_then(|i| c.args.get(i + 1))
-            .is_some_and(|d| Path::new(d).join(&c.pi0).join("done").is_file())
-    };
+    let cache_done = |c: &Cell| c.pi0.join("done").is_file();
     let mut pending: Vec<&Cell> = Vec::new();
     let mut finished = 0usize;
     for c in cells {

@@ -189,7 +189,7 @@ impl LusrPolicy {
         }
         let (enc, (mean, std), mut report) = train_representation(&old, &new, cfg, seed, progress)?;
         let encoder = Dense::from_mlp(&enc);
-        let c = cfg.content_dim;
+        let (c, nd) = (cfg.content_dim, new.obs_dim);
         let latent = Transitions {
             obs_dim: c,
             obs: content(&encoder, c, &mean, &std, &new.obs),
@@ -213,7 +213,7 @@ impl LusrPolicy {
         }
         self.stage = Some(Stage {
             encoder,
-            encoder_config: enc_config(latent_obs_dim(data)?, cfg),
+            encoder_config: enc_config(nd, cfg),
             content_dim: c,
             mean,
             std,
@@ -225,8 +225,11 @@ impl LusrPolicy {
     /// Writes `pi0/` and, after a stage, `encoder.mlp`, `policy/` and `lusr.json` into `dir`.
     pub fn save(&self, dir: &Path) -> Result<()> {
         self.pi0.save(&dir.join("pi0"))?;
+        let mut meta = serde_json::json!({
+            "stage": false, "max_action": self.max_action,
+            "pi0_obs_dim": self.pi0.obs_rms.mean.len(), "act_dim": self.pi0.log_std.len(),
+        });
         let Some(s) = &self.stage else {
-            let meta = serde_json::json!({"stage": false, "max_action": self.max_action});
             return super::write_meta(dir, META, FORMAT, meta);
         };
         let enc = s.encoder.to_mlp(&device());
@@ -237,10 +240,15 @@ impl LusrPolicy {
             &enc,
         )?;
         s.policy.save(&dir.join("policy"))?;
-        let meta = serde_json::json!({
-            "stage": true, "content_dim": s.content_dim, "mean": s.mean, "std": s.std,
-            "encoder": s.encoder_config.sizes, "max_action": self.max_action,
-        });
+        for (k, x) in [
+            ("stage", serde_json::json!(true)),
+            ("content_dim", s.content_dim.into()),
+            ("mean", serde_json::json!(s.mean)),
+            ("std", serde_json::json!(s.std)),
+            ("encoder", serde_json::json!(s.encoder_config.sizes)),
+        ] {
+            meta[k] = x;
+        }
         super::write_meta(dir, META, FORMAT, meta)
     }
 
@@ -248,13 +256,12 @@ impl LusrPolicy {
     pub fn load(dir: &Path) -> Result<LusrPolicy> {
         let v = super::read_meta(dir, META, FORMAT)?;
         let bad = |m: String| super::meta_error(&dir.join(META), m);
-        let pi0_meta = std::fs::read_to_string(dir.join("pi0").join("policy.json"))
-            .map_err(|e| bad(format!("no π_0 beside it: {e}")))?;
-        let pv: serde_json::Value =
-            serde_json::from_str(&pi0_meta).map_err(|e| bad(format!("π_0: {e}")))?;
-        let sizes = pv["actor"]["sizes"].as_array().cloned().unwrap_or_default();
-        let size = |x: Option<&serde_json::Value>| x.and_then(|x| x.as_u64()).unwrap_or(0) as usize;
-        let pi0 = PpoPolicy::load(&dir.join("pi0"), size(sizes.first()), size(sizes.last()))?;
+        let size = |k: &str| {
+            v[k].as_u64()
+                .map(|x| x as usize)
+                .ok_or_else(|| bad(format!("no {k}")))
+        };
+        let pi0 = PpoPolicy::load(&dir.join("pi0"), size("pi0_obs_dim")?, size("act_dim")?)?;
         let max_action = v["max_action"]
             .as_f64()
             .ok_or_else(|| bad("no max_action".into()))? as f32;
@@ -294,11 +301,6 @@ impl LusrPolicy {
             }),
         })
     }
-}
-
-/// The size of D_n's observations in S_{n+1}.
-fn latent_obs_dim(data: &Dataset) -> Result<usize> {
-    Ok(transitions(data, true)?.obs_dim)
 }
 
 /// An encoder (`out` = 2·content + class) or decoder MLP of the configured widths.

@@ -165,7 +165,8 @@ pub struct SsHead {
 
 /// PPO's hooks for PAD's pretraining: L_SS added to every minibatch's loss (module docs).
 pub struct PadHooks {
-    head: Rc<RefCell<SsHead>>,
+    /// Filled when the hooks are made; the caller of pretraining takes π_s from it afterwards.
+    head: Rc<RefCell<Option<SsHead>>>,
     next_obs: Vec<f32>,
     actions: Vec<f32>,
     weight: f32,
@@ -176,8 +177,9 @@ impl PpoHooks for PadHooks {
     fn on_rollout(&mut self, r: &Rollout) {
         self.next_obs = r.next_obs.to_vec();
         self.actions = r.actions.to_vec();
-        let mut h = self.head.borrow_mut();
-        (h.loss_sum, h.updates) = (0.0, 0);
+        if let Some(h) = self.head.borrow_mut().as_mut() {
+            (h.loss_sum, h.updates) = (0.0, 0);
+        }
     }
     fn extra_loss(&mut self, actor: &Dense, mb: &Minibatch, grads: &mut Dense) -> Option<f32> {
         let (od, ad) = (actor.input_size(), actor.output_size());
@@ -185,20 +187,18 @@ impl PpoHooks for PadHooks {
         let a = crate::backbones::gather_rows(&self.actions, ad, mb.rows);
         let (enc, _) = split(actor);
         let mut enc_grads = enc.zeros_like();
-        let mut h = self.head.borrow_mut();
-        let mut hg = h.grads.clone();
+        let mut slot = self.head.borrow_mut();
+        let h = slot.as_mut().expect("π_s is made with the hooks");
         let loss = ss_loss(
             &enc,
             &h.net,
             (mb.obs, &x_t1, &a),
             self.weight,
             &mut enc_grads,
-            Some(&mut hg),
+            Some(&mut h.grads),
         );
-        let SsHead { net, adam, .. } = &mut *h;
-        adam.step(self.lr, net, &hg);
-        dense::zero(&mut hg);
-        h.grads = hg;
+        h.adam.step(self.lr, &mut h.net, &h.grads);
+        dense::zero(&mut h.grads);
         (h.loss_sum, h.updates) = (h.loss_sum + loss, h.updates + 1);
         for k in 0..enc_grads.w.len() {
             grads.w[k]
@@ -233,23 +233,22 @@ pub fn pretrain(
     let h = *ppo_cfg.hidden.last().ok_or_else(|| {
         AlgoError::Invalid("pad: PPO's actor needs a hidden layer (the encoder)".into())
     })?;
-    let head: Rc<RefCell<Option<Rc<RefCell<SsHead>>>>> = Rc::new(RefCell::new(None));
+    let head: Rc<RefCell<Option<SsHead>>> = Rc::new(RefCell::new(None));
     let slot = head.clone();
     let (weight, lr, hidden) = (cfg.ss_weight, cfg.ss_learning_rate, cfg.ss_hidden.clone());
     let make = move |_od: usize, ad: usize, rng: &mut ChaCha12Rng| {
         let sizes: Vec<usize> = std::iter::once(2 * h).chain(hidden).chain([ad]).collect();
         let net =
             Dense::from_mlp(&MlpConfig::new(sizes, Activation::Relu).init_with(&device(), rng));
-        let shared = Rc::new(RefCell::new(SsHead {
+        *slot.borrow_mut() = Some(SsHead {
             grads: net.zeros_like(),
             adam: Adam::new(&net),
             net,
             loss_sum: 0.0,
             updates: 0,
-        }));
-        *slot.borrow_mut() = Some(shared.clone());
+        });
         PadHooks {
-            head: shared,
+            head: slot,
             next_obs: Vec::new(),
             actions: Vec::new(),
             weight,
@@ -264,9 +263,7 @@ pub fn pretrain(
         }
         progress("pretrain", r.global_step as f64 / total)
     })?;
-    let shared = head.borrow_mut().take().expect("the hooks were made");
-    let ss = Rc::try_unwrap(shared).map_err(|_| AlgoError::Invalid("π_s still shared".into()))?;
-    let ss = ss.into_inner();
+    let ss = head.borrow_mut().take().expect("the hooks were made");
     let report = BTreeMap::from([
         ("pretrain/final_train_return".to_string(), last_return),
         (
