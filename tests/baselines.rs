@@ -1,9 +1,9 @@
-//! The RL-GAN, FPT, PAD and LUSR baselines (paper B.3) through the command line, quick preset, Hopper seed 0:
+//! The RL-GAN, FPT, PAD, LUSR and CUP baselines (paper B.3) through the command line, quick preset, Hopper seed 0:
 //! each runs the protocol and writes its declared column; a run cut after stage 1 resumes from its
 //! saved stage-1 policy (Agent::load) and gives the uninterrupted run's stage-2 numbers exactly —
 //! the adapted policy survives saving and loading bit for bit; RL-GAN's π_0 is plain PPO (its own
-//! cache entry), PAD's is PPO + its self-supervised head (another), while FPT and LUSR share the
-//! Wocar-PPO π_0 of Lapse and Offline.
+//! cache entry), PAD's is PPO + its self-supervised head (another), while FPT, LUSR and CUP share
+//! the Wocar-PPO π_0 of Lapse and Offline; CUP adds one cache entry per source policy.
 mod support;
 
 use support::{forget_after_stage_1, ok, quick, read_json, scratch, stages};
@@ -44,13 +44,14 @@ fn run_and_resume(algo: &str, cache: &std::path::Path, column: &str) {
 }
 
 #[test]
-fn rl_gan_fpt_pad_and_lusr_run_resume_from_their_saved_policies_and_pick_their_pi0() {
+fn rl_gan_fpt_pad_lusr_and_cup_run_resume_from_their_saved_policies_and_pick_their_pi0() {
     let t0 = std::time::Instant::now();
     let cache = scratch("baseline-cache");
     run_and_resume("rl-gan", &cache, "translation/final_loss");
     run_and_resume("fpt", &cache, "clone/target_gap");
     run_and_resume("pad", &cache, "ss/final_loss");
     run_and_resume("lusr", &cache, "lusr/cross_loss");
+    run_and_resume("cup", &cache, "cup/guided");
     let mut keys: Vec<String> = std::fs::read_dir(&cache)
         .unwrap()
         .flatten()
@@ -58,14 +59,22 @@ fn rl_gan_fpt_pad_and_lusr_run_resume_from_their_saved_policies_and_pick_their_p
         .map(|e| std::fs::read_to_string(e.path().join("done")).unwrap())
         .collect();
     keys.sort();
-    // Sorted: RL-GAN's plain PPO, FPT's and LUSR's Wocar-PPO, PAD's PPO + π_s ({"pad":…,"pretrain":…}).
-    assert_eq!(keys.len(), 3, "{keys:?}");
+    // Sorted: RL-GAN's plain PPO, FPT's, LUSR's and CUP's Wocar-PPO, CUP's two sources
+    // ({"cup_source":…}), PAD's PPO + π_s ({"pad":…,"pretrain":…}).
+    assert_eq!(keys.len(), 5, "{keys:?}");
     assert!(
         keys[0].contains("\"algo\":\"ppo\"") && keys[1].contains("\"wocar-ppo\""),
         "{keys:?}"
     );
     assert!(
-        keys[2].contains("\"ss_weight\"") && keys[2].contains("\"algo\":\"ppo\""),
+        keys[2..4]
+            .iter()
+            .all(|k| k.contains("\"cup_source\"") && k.contains("\"algo\":\"ppo\"")),
+        "{keys:?}"
+    );
+    assert_ne!(keys[2], keys[3], "each source domain has its own entry");
+    assert!(
+        keys[4].contains("\"ss_weight\"") && keys[4].contains("\"algo\":\"ppo\""),
         "{keys:?}"
     );
     // FPT's π_0 is the one Lapse uses: a Lapse run on this cache trains nothing.

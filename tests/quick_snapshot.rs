@@ -1,8 +1,8 @@
 //! A labelled snapshot of quick-preset runs on Hopper-v5, seed 0, all five stages of the `paper`
-//! schedule (Table 2): Lapse, and the Offline, RL-GAN, FPT, PAD and LUSR baselines (Offline, FPT and LUSR take
-//! Lapse's π_0 from the shared cache, RL-GAN and PAD train their own). It pins J_0(π_0), each stage's J_n(π_n) and κ_n (Eq. 9; Lapse only) and the
+//! schedule (Table 2): Lapse, and the Offline, RL-GAN, FPT, PAD, LUSR and CUP baselines (Offline, FPT, LUSR and CUP
+//! take Lapse's π_0 from the shared cache, RL-GAN and PAD train their own, CUP its sources). It pins J_0(π_0), each stage's J_n(π_n) and κ_n (Eq. 9; Lapse only) and the
 //! normalised score 100 · (1/N) Σ_n J_n/J_0 (§4.2) to the numbers in
-//! tests/fixtures/quick-snapshot-{lapse,offline,rl-gan,fpt,pad,lusr}-hopper.json, to a relative 1e-9, so that a
+//! tests/fixtures/quick-snapshot-{lapse,offline,rl-gan,fpt,pad,lusr,cup}-hopper.json, to a relative 1e-9, so that a
 //! refactor that changes any number shows. When a change of numbers is intended, regenerate the
 //! fixtures with `SERL_UPDATE_SNAPSHOT=1 cargo test --test quick_snapshot` and commit them with
 //! the reason.
@@ -99,7 +99,7 @@ fn quick_runs_on_hopper_reproduce_their_snapshot() {
     let t0 = std::time::Instant::now();
     let cache = scratch("snapshot-cache");
     let mut diffs = Vec::new();
-    for algo in ["lapse", "offline", "rl-gan", "fpt", "pad", "lusr"] {
+    for algo in ["lapse", "offline", "rl-gan", "fpt", "pad", "lusr", "cup"] {
         let out = scratch(&format!("snapshot-{algo}"));
         ok(&quick(algo, &out, &cache, &["--seeds", "0"]));
         assert_eq!(
@@ -110,7 +110,7 @@ fn quick_runs_on_hopper_reproduce_their_snapshot() {
         let _ = std::fs::remove_dir_all(out);
     }
     let _ = std::fs::remove_dir_all(cache);
-    println!("six quick runs in {:.1} s", t0.elapsed().as_secs_f64());
+    println!("seven quick runs in {:.1} s", t0.elapsed().as_secs_f64());
     assert!(
         diffs.is_empty(),
         "numbers changed: if intended, regenerate with SERL_UPDATE_SNAPSHOT=1 \

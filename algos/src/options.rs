@@ -8,6 +8,7 @@
 //! is trained.
 use crate::backbones::behaviour_cloning::BcConfig;
 use crate::backbones::td3_bc::Td3BcConfig;
+use crate::baselines::cup::CupConfig;
 use crate::baselines::fpt::FptConfig;
 use crate::baselines::lusr::LusrConfig;
 use crate::baselines::pad::PadConfig;
@@ -423,6 +424,56 @@ impl Options for LusrConfig {
     }
 }
 
+impl Options for CupConfig {
+    fn help() -> Vec<OptionHelp> {
+        let mut v = nested("offline", Td3BcConfig::help());
+        v.extend(nested("source_pretrain", PretrainConfig::help()));
+        v.extend([
+            OptionHelp::new("beta", "float", "β: weight of CUP's KL term (CUP: 30)"),
+            OptionHelp::new(
+                "max_improvement",
+                "float",
+                "ε of the guidance weight cap w ≤ ε|Q̃_0| (CUP: 3e-3)",
+            ),
+            OptionHelp::new(
+                "adapted_std",
+                "float",
+                "σ of an adapted policy in the KL, × max action",
+            ),
+            OptionHelp::new(
+                "sources",
+                "[table]",
+                "source domains: {frame_skip = offset, reset_noise = factor} each",
+            ),
+        ]);
+        v
+    }
+    fn validate(&self) -> Result<(), String> {
+        self.offline
+            .validate()
+            .map_err(|e| format!("offline.{e}"))?;
+        self.source_pretrain
+            .validate()
+            .map_err(|e| format!("source_pretrain.{e}"))?;
+        check_rate("adapted_std", self.adapted_std as f64)?;
+        let ok = |v: f32| v.is_finite() && v >= 0.0;
+        if !(ok(self.beta) && ok(self.max_improvement)) {
+            return Err("beta and max_improvement must be finite and ≥ 0".into());
+        }
+        if let Some(d) = self
+            .sources
+            .iter()
+            .find(|d| !(d.reset_noise.is_finite() && d.reset_noise > 0.0))
+        {
+            return Err(format!(
+                "sources: reset_noise must be > 0, got {}",
+                d.reset_noise
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -465,6 +516,7 @@ mod tests {
         complete::<LapseConfig>();
         complete::<PretrainConfig>();
         complete::<BcConfig>();
+        complete::<CupConfig>();
         complete::<RlGanConfig>();
         complete::<FptConfig>();
         complete::<PadConfig>();

@@ -163,6 +163,19 @@ impl PretrainConfig {
         log_dir: &Path,
         progress: &mut dyn FnMut(&str, f64),
     ) -> Result<(PpoPolicy, BTreeMap<String, f64>)> {
+        self.run_in(env_id, &Kwargs::new(), seed, log_dir, progress)
+    }
+
+    /// [`run`](Self::run) in `env_id` made with `kwargs` (a variant of M_0, e.g. CUP's source
+    /// domains).
+    pub fn run_in(
+        &self,
+        env_id: &str,
+        kwargs: &Kwargs,
+        seed: u64,
+        log_dir: &Path,
+        progress: &mut dyn FnMut(&str, f64),
+    ) -> Result<(PpoPolicy, BTreeMap<String, f64>)> {
         let backbone = Pi0Backbone::parse(&self.algo).ok_or_else(|| {
             AlgoError::Invalid(format!(
                 "[pretrain] algo `{}`: expected wocar-ppo or ppo",
@@ -173,7 +186,7 @@ impl PretrainConfig {
         let total = config.ppo.total_steps.max(1) as f64;
         let run = Pi0Run {
             env_id,
-            kwargs: &Kwargs::new(),
+            kwargs,
             backbone,
             config: &config,
             dir: log_dir,

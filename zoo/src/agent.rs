@@ -45,9 +45,39 @@ pub trait Agent {
         log_dir: &Path,
         progress: Progress,
     ) -> Result<Report>;
-    /// Saves / loads π_0 alone (the cached part).
+    /// Saves / loads π_0 alone (everything pretrained: what the run folder keeps).
     fn save_pretrained(&self, dir: &Path) -> Result<()>;
     fn load_pretrained(&mut self, dir: &Path, env_id: &str) -> Result<()>;
+    /// The keys of π_0's separately cached parts (default: one part, [`pretrain_key`]). An agent
+    /// whose pretraining joins a policy other methods also train to policies of its own (CUP:
+    /// Lapse's π_0 and its source policies) lists one key per part, so that each part is trained
+    /// once and shared; the `*_part` methods then handle part `i` of this list.
+    ///
+    /// [`pretrain_key`]: Agent::pretrain_key
+    fn pretrain_parts(&self) -> Vec<String> {
+        vec![self.pretrain_key()]
+    }
+    /// Trains part `part` of π_0 (default: all of it, [`pretrain`](Agent::pretrain)).
+    fn pretrain_part(
+        &mut self,
+        part: usize,
+        env_id: &str,
+        seed: u64,
+        log_dir: &Path,
+        progress: Progress,
+    ) -> Result<Report> {
+        let _ = part;
+        self.pretrain(env_id, seed, log_dir, progress)
+    }
+    /// Saves / loads part `part` of π_0 (its cache entry).
+    fn save_pretrained_part(&self, part: usize, dir: &Path) -> Result<()> {
+        let _ = part;
+        self.save_pretrained(dir)
+    }
+    fn load_pretrained_part(&mut self, part: usize, dir: &Path, env_id: &str) -> Result<()> {
+        let _ = part;
+        self.load_pretrained(dir, env_id)
+    }
     /// The deterministic action of the current policy π_n on s_n.
     fn act(&self, obs: &Obs) -> Result<Action>;
     /// Adapts to S_{n+1} from D_n alone and reports the stage's scalars.

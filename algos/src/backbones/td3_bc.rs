@@ -193,6 +193,30 @@ impl Td3BcPolicy {
             max_action,
         ))
     }
+    /// Reads a policy saved by [`save`](Self::save), its sizes taken from its `policy.json`.
+    pub fn load_saved(dir: &Path) -> Result<Td3BcPolicy> {
+        let path = dir.join("policy.json");
+        let bad = |message: String| AlgoError::Checkpoint {
+            path: path.display().to_string(),
+            message,
+        };
+        let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("cannot read: {e}")))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("corrupt: {e}")))?;
+        let sizes: Vec<usize> = v["actor"]["sizes"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|x| x.as_u64())
+                    .map(|x| x as usize)
+                    .collect()
+            })
+            .unwrap_or_default();
+        match (sizes.first(), sizes.last()) {
+            (Some(&od), Some(&ad)) if sizes.len() >= 2 => Td3BcPolicy::load(dir, od, ad),
+            _ => Err(bad("no actor sizes".into())),
+        }
+    }
     pub fn act(&self, obs: &[f64]) -> Vec<f32> {
         let x: Vec<f32> = obs
             .iter()
@@ -393,8 +417,10 @@ impl Learner {
     }
 }
 
-/// One minibatch: normalised states, actions, rewards, next states, 1 − terminal.
+/// One minibatch: its rows of the dataset, normalised states, actions, rewards, next states,
+/// 1 − terminal.
 struct Batch {
+    idx: Vec<usize>,
     rows: usize,
     s: Vec<f32>,
     a: Vec<f32>,
@@ -464,7 +490,7 @@ fn actor_step(
     nets: &mut [Learner; 3],
     b: &Batch,
     cfg: &Td3BcConfig,
-    ctx: &ActorCtx,
+    ctx: &mut ActorCtx,
     rng: &mut StdRng,
 ) -> Td3BcLogRow {
     let (od, ad, ma) = (ctx.od, ctx.ad, ctx.max_action);
@@ -529,6 +555,15 @@ fn actor_step(
         row.smoothing_loss = term;
         row.actor_loss += w * term;
     }
+    if let Some(term) = ctx.term.as_deref_mut() {
+        let mut critic = |a: &[f32]| q1.net.forward(&concat_rows(&b.s, a, od, ad), b.rows);
+        let (value, grad) = term.value_and_grad(&b.idx, &pi[..b.rows * ad], q, lambda, &mut critic);
+        d_pi[..b.rows * ad]
+            .iter_mut()
+            .zip(&grad)
+            .for_each(|(g, d)| *g += d);
+        row.actor_loss += value;
+    }
     // Through a_max · tanh: ∂π/∂u = a_max (1 − tanh²(u)) = a_max − π²/a_max.
     d_pi.iter_mut()
         .zip(&pi)
@@ -541,12 +576,30 @@ fn actor_step(
 }
 
 /// What the actor step needs besides the batch.
-struct ActorCtx {
+struct ActorCtx<'t> {
     od: usize,
     ad: usize,
     max_action: f32,
     /// The smoothing radius per normalised dimension.
     radius: Vec<f32>,
+    term: Option<&'t mut dyn ActorTerm>,
+}
+
+/// An extension's term in the actor loss, added to TD3+BC's (the base knows none by name; CUP's
+/// critic-guided imitation, [`crate::baselines::cup`], is one).
+pub trait ActorTerm {
+    /// The term and its gradient with respect to the actions `pi` (`[B, act_dim]`, after
+    /// a_max·tanh) of the batch whose dataset rows are `rows`. `q_pi` holds Q_1(s, π(s)),
+    /// `lambda` TD3+BC's λ = α / mean|Q_1|, and `critic(a)` returns Q_1(s, a) on the batch's
+    /// states for other actions `a` (`[B, act_dim]`); none of these carry gradient.
+    fn value_and_grad(
+        &mut self,
+        rows: &[usize],
+        pi: &[f32],
+        q_pi: &[f32],
+        lambda: f32,
+        critic: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+    ) -> (f32, Vec<f32>);
 }
 
 /// Trains TD3+BC on `data`; `on_log` sees a row every `log_every` iterations.
@@ -554,6 +607,19 @@ pub fn train(
     data: &Transitions,
     max_action: f32,
     cfg: &Td3BcConfig,
+    log_every: usize,
+    on_log: &mut dyn FnMut(&Td3BcLogRow),
+) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
+    train_with(data, max_action, cfg, None, log_every, on_log)
+}
+
+/// [`train`] with an extension's `term` added to every actor loss (its value is part of the
+/// logged `actor_loss`).
+pub fn train_with(
+    data: &Transitions,
+    max_action: f32,
+    cfg: &Td3BcConfig,
+    term: Option<&mut dyn ActorTerm>,
     log_every: usize,
     on_log: &mut dyn FnMut(&Td3BcLogRow),
 ) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
@@ -565,11 +631,12 @@ pub fn train(
     let mut rng = StdRng::seed_from_u64(cfg.seed);
     let (actor_cfg, nets) = init_nets(cfg, od, ad, &mut rng);
     let mut nets = nets.map(Learner::new);
-    let ctx = ActorCtx {
+    let mut ctx = ActorCtx {
         od,
         ad,
         max_action,
         radius,
+        term,
     };
     let rows = cfg.batch_size.min(n);
     let (mut log, mut last) = (Vec::new(), Td3BcLogRow::default());
@@ -590,11 +657,12 @@ pub fn train(
                 .into_iter()
                 .map(|d| 1.0 - d)
                 .collect(),
+            idx,
         };
         let y = td_target(&nets, &b, cfg, max_action, &mut rng);
         last.critic_loss = critic_step(&mut nets, &b, &y, cfg.learning_rate);
         if it % cfg.policy_freq == 0 {
-            let row = actor_step(&mut nets, &b, cfg, &ctx, &mut rng);
+            let row = actor_step(&mut nets, &b, cfg, &mut ctx, &mut rng);
             (last.actor_loss, last.bc_loss, last.smoothing_loss) =
                 (row.actor_loss, row.bc_loss, row.smoothing_loss);
             for l in &mut nets {

@@ -7,6 +7,8 @@
 //!   previous policy's actions on translated observations cloned into a new policy on S_{n+1};
 //! - [`lusr`]: LUSR (Xing et al. 2021) — a cycle-consistent VAE over both stages' observations and
 //!   TD3+BC on its domain-general content codes;
+//! - [`cup`]: CUP (Zhang et al. 2022) — source policies from randomised domains of M_0 and the
+//!   adapted policies guide an offline TD3+BC target through the critic's one-step improvement;
 //! - [`pad`]: PAD (Hansen et al. 2021) — PPO with an inverse-dynamics head in M_0, then the
 //!   encoder alone fine-tuned on that self-supervised loss over D_n (Eq. 31).
 //!
@@ -14,6 +16,7 @@
 //! in form) at pix2pix's own loss weights ([`pix2pix`]). Image observations and discrete actions
 //! arrive with the pixel games: there the translator becomes a convolutional generator and the
 //! cloned actor a classifier; the agents refuse images with a clear error until then.
+pub mod cup;
 pub mod fpt;
 pub mod lusr;
 pub mod pad;

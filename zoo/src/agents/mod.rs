@@ -1,7 +1,8 @@
-//! The built-in methods: Lapse (with its ablations as settings), the Offline, FPT and LUSR baselines on
-//! a Wocar-PPO π_0 ([`pretrain`]), RL-GAN and PAD on plain-PPO π_0s. Each is registered with its declaration — typed config
+//! The built-in methods: Lapse (with its ablations as settings), the Offline, FPT, LUSR and CUP
+//! baselines on a Wocar-PPO π_0 ([`pretrain`]; CUP adds source policies), RL-GAN and PAD on plain-PPO π_0s. Each is registered with its declaration — typed config
 //! sections, ablation switches, per-stage columns and charts — the same way a third-party crate
 //! registers its own (examples/plugin_algo.rs).
+pub mod cup;
 pub mod fpt;
 pub mod lapse;
 pub mod lusr;
@@ -141,6 +142,23 @@ pub fn lusr_method() -> Method {
     .column("lusr/cross_loss", "the paired cross-domain reconstruction error at the stage's end")
 }
 
+/// The CUP baseline (paper §4.1, B.3).
+pub fn cup_method() -> Method {
+    Method::new(
+        "cup",
+        "CUP baseline (paper B.3): source policies from randomised M_0 domains and the adapted policies guide offline TD3+BC on D_n by the critic's one-step improvement",
+        include_str!("../../../configs/cup.toml"),
+        cup::make,
+    )
+    .section(Section::of::<PretrainConfig>("pretrain"))
+    .section(Section::of::<serl_algos::baselines::cup::CupConfig>("cup"))
+    .ablation(NO_ROBUST)
+    .column(
+        "cup/guided",
+        "share of the actor's states on which a pool member guided the target",
+    )
+}
+
 /// Registers the built-in methods.
 pub fn register(zoo: &mut Zoo) -> Result<()> {
     zoo.register(lapse_method())?;
@@ -148,7 +166,8 @@ pub fn register(zoo: &mut Zoo) -> Result<()> {
     zoo.register(rl_gan_method())?;
     zoo.register(fpt_method())?;
     zoo.register(pad_method())?;
-    zoo.register(lusr_method())
+    zoo.register(lusr_method())?;
+    zoo.register(cup_method())
 }
 
 impl Zoo {

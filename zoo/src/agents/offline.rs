@@ -82,19 +82,7 @@ impl Agent for OfflineAgent {
         }
     }
     fn load(&mut self, dir: &Path) -> Result<()> {
-        let meta = std::fs::read_to_string(dir.join("offline").join("policy.json"))
-            .map_err(crate::error::io(format!("reading {}", dir.display())))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&meta).map_err(|e| ZooError::RunFolder {
-                path: dir.display().to_string(),
-                message: format!("corrupt policy.json: {e}"),
-            })?;
-        let dims = v["actor"]["sizes"].as_array().cloned().unwrap_or_default();
-        let (od, ad) = (
-            dims.first().and_then(|x| x.as_u64()).unwrap_or(0) as usize,
-            dims.last().and_then(|x| x.as_u64()).unwrap_or(0) as usize,
-        );
-        self.current = Some(Td3BcPolicy::load(&dir.join("offline"), od, ad)?);
+        self.current = Some(Td3BcPolicy::load_saved(&dir.join("offline"))?);
         Ok(())
     }
 }

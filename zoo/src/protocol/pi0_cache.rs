@@ -10,17 +10,25 @@ use crate::error::{Result, io};
 use crate::protocol::{Event, RunSpec};
 use std::path::{Path, PathBuf};
 
-/// The cache entry of `agent`'s π_0 for `spec.env` and `seed`.
+/// The cache entry of `agent`'s π_0 for `spec.env` and `seed` (its first part's, for an agent
+/// with several: [`crate::Agent::pretrain_parts`]).
 pub fn entry(spec: &RunSpec, agent: &dyn Agent, seed: u64) -> (String, PathBuf) {
-    let key = format!("{}-{:016x}-s{seed}", spec.env, fnv1a(&agent.pretrain_key()));
-    let dir = spec.cache.join(&key);
-    (key, dir)
+    let parts = agent.pretrain_parts();
+    part_entry(spec, parts.first().map_or("", |k| k.as_str()), seed)
+}
+
+/// The cache entry of the π_0 part whose pretraining key is `key`.
+fn part_entry(spec: &RunSpec, key: &str, seed: u64) -> (String, PathBuf) {
+    let name = format!("{}-{:016x}-s{seed}", spec.env, fnv1a(key));
+    let dir = spec.cache.join(&name);
+    (name, dir)
 }
 
 /// Loads π_0 into `agent` from the cache, or pretrains it (resuming a pretraining cut short in
 /// `seed_dir/pi0-train`) and fills the cache; π_0's training curve is copied into `seed_dir`
-/// either way. Returns the pretraining's report (empty from the
-/// cache) and whether it came from the cache.
+/// either way. Each part of an agent's π_0 ([`crate::Agent::pretrain_parts`]) is its own entry,
+/// obtained in order. Returns the pretraining's report (empty from the cache) and whether it
+/// all came from the cache.
 pub fn obtain(
     spec: &RunSpec,
     agent: &mut dyn Agent,
@@ -28,36 +36,65 @@ pub fn obtain(
     seed_dir: &Path,
     ui: &mut dyn FnMut(Event),
 ) -> Result<(Report, bool)> {
-    let (key, cache_dir) = entry(spec, agent, seed);
-    let train_dir = seed_dir.join("pi0-train");
-    let _lock = lock(&spec.cache, &key, seed, ui)?;
+    let (mut report, mut cached) = (Report::new(), true);
+    for (part, key) in agent.pretrain_parts().iter().enumerate() {
+        let (rep, hit) = obtain_part(spec, agent, part, key, seed, seed_dir, ui)?;
+        report.extend(rep);
+        cached &= hit;
+    }
+    Ok((report, cached))
+}
+
+/// [`obtain`] for part `part` (pretraining key `key`); part 0 trains in `seed_dir/pi0-train`
+/// and gives the run its training curve, part i > 0 trains in `seed_dir/pi0-train-<i>`.
+fn obtain_part(
+    spec: &RunSpec,
+    agent: &mut dyn Agent,
+    part: usize,
+    key: &str,
+    seed: u64,
+    seed_dir: &Path,
+    ui: &mut dyn FnMut(Event),
+) -> Result<(Report, bool)> {
+    let (name, cache_dir) = part_entry(spec, key, seed);
+    let train_dir = match part {
+        0 => seed_dir.join("pi0-train"),
+        i => seed_dir.join(format!("pi0-train-{i}")),
+    };
+    let _lock = lock(&spec.cache, &name, seed, ui)?;
     if cache_dir.join("done").is_file() {
         // A pretraining of this seed cut short before another run filled the cache.
         let _ = std::fs::remove_dir_all(&train_dir);
-        agent.load_pretrained(&cache_dir, &spec.env)?;
+        agent.load_pretrained_part(part, &cache_dir, &spec.env)?;
         ui(Event::Message(format!(
-            "seed {seed}: π_0 from the cache {}",
+            "seed {seed}: π_0{} from the cache {}",
+            part_label(part),
             cache_dir.display()
         )));
-        copy_curve(&cache_dir, seed_dir);
+        if part == 0 {
+            copy_curve(&cache_dir, seed_dir);
+        }
         return Ok((Report::new(), true));
     }
     // Trained in the run folder (an interrupted pretraining resumes from its checkpoint there),
     // then written under a name of this process and renamed into the cache unless another run
     // filled the entry meanwhile (runs of several methods may pretrain in parallel).
-    let rep = agent.pretrain(&spec.env, seed, &train_dir, &mut |part, f| {
-        ui(Event::Progress { part, fraction: f })
+    let rep = agent.pretrain_part(part, &spec.env, seed, &train_dir, &mut |p, f| {
+        ui(Event::Progress {
+            part: p,
+            fraction: f,
+        })
     })?;
     let tmp = spec
         .cache
-        .join(format!("{key}.partial-{}", std::process::id()));
+        .join(format!("{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
-    agent.save_pretrained(&tmp)?;
+    agent.save_pretrained_part(part, &tmp)?;
     if train_dir.join("metrics.csv").is_file() {
         std::fs::copy(train_dir.join("metrics.csv"), tmp.join("metrics.csv"))
             .map_err(io("writing the π_0 cache"))?;
     }
-    std::fs::write(tmp.join("done"), agent.pretrain_key()).map_err(io("writing the π_0 cache"))?;
+    std::fs::write(tmp.join("done"), key).map_err(io("writing the π_0 cache"))?;
     if cache_dir.join("done").is_file() {
         let _ = std::fs::remove_dir_all(&tmp);
     } else {
@@ -65,8 +102,18 @@ pub fn obtain(
         std::fs::rename(&tmp, &cache_dir).map_err(io("filling the π_0 cache"))?;
     }
     let _ = std::fs::remove_dir_all(&train_dir);
-    copy_curve(&cache_dir, seed_dir);
+    if part == 0 {
+        copy_curve(&cache_dir, seed_dir);
+    }
     Ok((rep, false))
+}
+
+/// `""` for π_0's first part, ` (part i)` for the others.
+fn part_label(part: usize) -> String {
+    match part {
+        0 => String::new(),
+        i => format!(" (part {i})"),
+    }
 }
 
 /// Takes `<cache>/<key>.lock` for this process, waiting while another process holds it: runs
