@@ -3,8 +3,9 @@
 //! learning is [`serl_algos::baselines::cup`]; this agent holds the pool. Its π_0 has one cache
 //! part per policy: part 0 is Lapse's π_0 (the same entry), part i the i-th source.
 use super::lapse::max_action;
+use super::offline::td3_or_pi0_act;
 use super::pretrain::{PretrainConfig, load_pi0};
-use crate::agent::{Agent, Progress, Report, StageInfo, vector};
+use crate::agent::{Agent, Progress, Report, StageInfo};
 use crate::config::section;
 use crate::error::{Result, ZooError};
 use serl_algos::backbones::ppo::PpoPolicy;
@@ -141,12 +142,7 @@ impl Agent for CupAgent {
         Ok(())
     }
     fn act(&self, obs: &Obs) -> Result<Action> {
-        let v = vector(obs, "cup")?;
-        match (&self.current, &self.pi0) {
-            (Some(p), _) => Ok(Action::Continuous(p.act(v))),
-            (None, Some(p)) => Ok(Action::Continuous(p.mean(v))),
-            _ => Err(Self::missing("policy")),
-        }
+        td3_or_pi0_act(self.current.as_ref(), self.pi0.as_ref(), obs, "cup")
     }
     /// The candidates: π_0 and the sources at the first stage, π_n afterwards.
     fn adapt(&mut self, data: &Dataset, info: &StageInfo, progress: Progress) -> Result<Report> {

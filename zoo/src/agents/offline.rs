@@ -62,12 +62,7 @@ impl Agent for OfflineAgent {
         Ok(())
     }
     fn act(&self, obs: &Obs) -> Result<Action> {
-        let v = vector(obs, "offline")?;
-        match (&self.current, &self.pi0) {
-            (Some(p), _) => Ok(Action::Continuous(p.act(v))),
-            (None, Some(p)) => Ok(Action::Continuous(p.mean(v))),
-            _ => Err(ZooError::Config("offline: no policy yet".into())),
-        }
+        td3_or_pi0_act(self.current.as_ref(), self.pi0.as_ref(), obs, "offline")
     }
     fn adapt(&mut self, data: &Dataset, info: &StageInfo, progress: Progress) -> Result<Report> {
         let (p, rep) =
@@ -84,5 +79,21 @@ impl Agent for OfflineAgent {
     fn load(&mut self, dir: &Path) -> Result<()> {
         self.current = Some(Td3BcPolicy::load_saved(&dir.join("offline"))?);
         Ok(())
+    }
+}
+
+/// The action of an agent whose π_n is a TD3+BC policy once a stage is adapted and π_0's mean
+/// before (Offline, CUP); `who` names the agent in errors.
+pub(super) fn td3_or_pi0_act(
+    current: Option<&Td3BcPolicy>,
+    pi0: Option<&PpoPolicy>,
+    obs: &Obs,
+    who: &str,
+) -> Result<Action> {
+    let v = vector(obs, who)?;
+    match (current, pi0) {
+        (Some(p), _) => Ok(Action::Continuous(p.act(v))),
+        (None, Some(p)) => Ok(Action::Continuous(p.mean(v))),
+        _ => Err(ZooError::Config(format!("{who}: no policy yet"))),
     }
 }
