@@ -224,3 +224,58 @@ fn a_closed_pipe_ends_quietly() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// `env render` writes the kept frames and a strip of them as PNGs, raw and at a stage of the
+/// pixel schedule; a vector task is refused before anything is written.
+#[test]
+fn env_render_writes_pong_frames_raw_and_evolved() {
+    let dir = std::env::temp_dir().join(format!("serl-render-{}", std::process::id()));
+    for (sub, extra) in [
+        ("raw", vec![]),
+        ("stage2", vec!["--schedule", "paper", "--stage", "2"]),
+    ] {
+        let out = dir.join(sub);
+        let o = bin()
+            .args([
+                "env", "render", "--env", "pong", "--frames", "61", "--every", "30",
+            ])
+            .args(["--out", out.to_str().unwrap()])
+            .args(&extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            [
+                "frame-00000.png",
+                "frame-00030.png",
+                "frame-00060.png",
+                "strip.png"
+            ]
+        );
+        let png = std::fs::read(out.join("strip.png")).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+    }
+    let raw = std::fs::read(dir.join("raw/frame-00030.png")).unwrap();
+    let evolved = std::fs::read(dir.join("stage2/frame-00030.png")).unwrap();
+    assert_ne!(raw, evolved, "stage 2 hides patches and adds distractors");
+    let out = dir.join("hopper");
+    fails_with(
+        &[
+            "env",
+            "render",
+            "--env",
+            "hopper",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "vector observations",
+    );
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -44,7 +44,32 @@ fn ids_and_aliases_resolve_to_the_v5_tasks_with_gymnasium_spaces() {
             );
         }
     }
-    assert_eq!(registry().len(), 4);
+    assert_eq!(registry().len(), 5);
+}
+
+#[test]
+fn pong_resolves_with_ale_frames_and_its_minimal_action_set() {
+    for name in ["PongNative-v0", "pong", "Pong"] {
+        let mut env = make(name).unwrap();
+        assert_eq!(env.id(), "PongNative-v0");
+        let Space::Box(b) = env.observation_space() else {
+            panic!()
+        };
+        assert_eq!(b.shape, vec![210, 160, 3]);
+        let Space::Discrete(d) = env.action_space() else {
+            panic!()
+        };
+        assert_eq!(d.n, 6);
+        let (obs, _) = env.reset(Some(0)).unwrap();
+        assert!(obs.as_image().is_some());
+    }
+    // A slower computer paddle is a keyword; a bad value is refused.
+    assert!(make_with("pong", &kw(&["cpu_speed=1.0"])).is_ok());
+    let e = make_with("pong", &kw(&["cpu_speed=-1"]))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("speeds must be positive"), "{e}");
 }
 
 #[test]

@@ -54,6 +54,13 @@ static REGISTRY: &[EnvSpec] = &[
         description: "quadruped, 105-dim observation with contact forces, 8 actuators (Gymnasium 1.4.0 Ant-v5)",
         make: mujoco::<AntV5>,
     },
+    EnvSpec {
+        id: "PongNative-v0",
+        aliases: &["pong"],
+        max_episode_steps: 108_000,
+        description: "Atari 2600 Pong's mechanics in Rust, 210×160 RGB frames, one frame per step, 6 actions (docs/games/pong.md)",
+        make: |kw| Ok(Box::new(crate::arcade::Pong::from_kwargs(kw)?)),
+    },
 ];
 
 /// Every registered environment.

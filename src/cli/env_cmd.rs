@@ -1,4 +1,4 @@
-//! `serl-bench env …`: list, info, trace, bench, check.
+//! `serl-bench env …`: list, info, trace, bench, check, describe, render.
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use rand::SeedableRng;
@@ -31,6 +31,8 @@ pub enum EnvCommand {
     Check(EnvArgs),
     /// Print each stage's observation layout under a state-evolution schedule.
     Describe(DescribeArgs),
+    /// Write frames of an image env (raw, or as the agent sees them at a stage) as PNGs.
+    Render(super::render_cmd::RenderArgs),
 }
 
 #[derive(Args, Debug)]
@@ -130,6 +132,7 @@ pub fn run(cmd: EnvCommand) -> Result<()> {
         EnvCommand::Trace(a) => run_trace(&a),
         EnvCommand::Describe(a) => describe(&a),
         EnvCommand::Bench(a) => bench(&a),
+        EnvCommand::Render(a) => super::render_cmd::run(&a),
         EnvCommand::Check(a) => {
             let mut env = make(&a)?;
             let report = serl_envs::checker::check_env(env.as_mut())?;

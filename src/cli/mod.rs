@@ -4,6 +4,7 @@ mod describe_cmd;
 mod env_cmd;
 mod plot_cmd;
 mod plugin_cmd;
+mod render_cmd;
 pub mod run_cmd;
 mod sweep_cmd;
 mod train_cmd;

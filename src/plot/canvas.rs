@@ -78,7 +78,7 @@ pub(super) fn render_png(
 }
 
 /// Writes an RGB buffer of `size` to `path` as an 8-bit PNG.
-fn write_png(path: &Path, (w, h): (u32, u32), rgb: &[u8]) -> Result<()> {
+pub fn write_png(path: &Path, (w, h): (u32, u32), rgb: &[u8]) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

@@ -26,6 +26,7 @@ mod stats;
 mod test_util;
 
 pub use bar_chart::{BAR_CHART_HEIGHT, BarGroup, bar_chart};
+pub use canvas::write_png;
 pub use csv::read_csv_column;
 pub use line_chart::{LINE_CHART_SIZE, line_chart};
 pub use stats::{mean_band, mean_std, smooth};

@@ -1,5 +1,7 @@
 //! Wrappers, grouped by what they change, as in `gymnasium.wrappers`:
 //! - [`common`] — `TimeLimit`, `RecordEpisodeStatistics` (episode bookkeeping);
+//! - [`atari_preprocessing`] — `AtariPreprocessing` (no-op reset, frame skip with max-pooling,
+//!   grey-scale, resize: the ALE conventions for the arcade games);
 //! - [`stateful_observation`] — `NormalizeObservation` (running statistics that travel with a policy);
 //! - [`stateful_reward`] — `NormalizeReward`;
 //! - [`transform_observation`] — `TransformObservation` (any function of the observation);
@@ -7,12 +9,14 @@
 //!
 //! Each wrapper is an [`Env`](crate::Env) that forwards what it does not change (sensor panel,
 //! physics state) to the env inside.
+pub mod atari_preprocessing;
 pub mod common;
 pub mod stateful_observation;
 pub mod stateful_reward;
 pub mod transform_action;
 pub mod transform_observation;
 
+pub use atari_preprocessing::{AtariConfig, AtariPreprocessing};
 pub use common::{EpisodeStats, RecordEpisodeStatistics, TimeLimit};
 pub use stateful_observation::{NormalizeObservation, RunningMeanStd};
 pub use stateful_reward::NormalizeReward;

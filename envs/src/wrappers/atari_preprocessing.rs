@@ -1,0 +1,300 @@
+//! `AtariPreprocessing` (`gymnasium.wrappers.AtariPreprocessing`, Machado et al. 2018's
+//! conventions) for the arcade games ([`crate::arcade`]), which step one frame at a time:
+//!
+//! - reset: the env's reset, then 1..=`noop_max` NOOPs (action 0; drawn from the reset's seed),
+//!   resetting again should a NOOP end the episode;
+//! - step: the action repeated `frame_skip` times, rewards summed, stopping early at the episode's
+//!   end; the observation is the pixel-wise max of the last two frames (Gymnasium's buffers: the
+//!   frame after step `frame_skip − 1` and after step `frame_skip`; a frame that ends the episode
+//!   is not captured, as in Gymnasium);
+//! - grey-scale (ITU-R 601 luma, (299 R + 587 G + 114 B) / 1000 rounded — the ALE reads grey from
+//!   its palette instead) and a resize to `screen_size`² by area averaging (cv2's `INTER_AREA`
+//!   formula: every output pixel the coverage-weighted mean of the input pixels under it);
+//! - `terminal_on_life_loss`: the episode ends when the info's `lives` drops.
+use crate::core::{Action, Env, Image, Info, Obs, Step};
+use crate::error::{EnvError, Result};
+use crate::spaces::{BoxSpace, DType, Space};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+/// The wrapper's settings (Gymnasium's defaults).
+#[derive(Clone, Debug, PartialEq)]
+pub struct AtariConfig {
+    pub noop_max: usize,
+    pub frame_skip: usize,
+    pub screen_size: usize,
+    pub grayscale: bool,
+    pub terminal_on_life_loss: bool,
+}
+
+impl Default for AtariConfig {
+    fn default() -> Self {
+        Self {
+            noop_max: 30,
+            frame_skip: 4,
+            screen_size: 84,
+            grayscale: true,
+            terminal_on_life_loss: false,
+        }
+    }
+}
+
+pub struct AtariPreprocessing<E> {
+    env: E,
+    cfg: AtariConfig,
+    space: Space,
+    rng: StdRng,
+    /// The last two captured frames (after grey-scale, before the resize).
+    buffers: [Option<Image>; 2],
+    lives: Option<f64>,
+}
+
+impl<E: Env> AtariPreprocessing<E> {
+    /// Wraps an env of RGB (or grey) frames; refuses other observations and zero settings.
+    pub fn new(env: E, cfg: AtariConfig) -> Result<Self> {
+        let Space::Box(b) = env.observation_space() else {
+            return Err(EnvError::Invalid(
+                "AtariPreprocessing needs image observations".into(),
+            ));
+        };
+        if b.dtype != DType::U8 || b.shape.len() != 3 || cfg.frame_skip == 0 || cfg.screen_size == 0
+        {
+            return Err(EnvError::Invalid(format!(
+                "AtariPreprocessing needs u8 frames (h, w, c) and frame_skip, screen_size ≥ 1; got {:?}, {cfg:?}",
+                b.shape
+            )));
+        }
+        let c = if cfg.grayscale { 1 } else { b.shape[2] };
+        let space = Space::Box(BoxSpace::uniform(
+            0.0,
+            255.0,
+            vec![cfg.screen_size, cfg.screen_size, c],
+            DType::U8,
+        ));
+        Ok(Self {
+            env,
+            cfg,
+            space,
+            rng: StdRng::seed_from_u64(0),
+            buffers: [None, None],
+            lives: None,
+        })
+    }
+
+    fn capture(&self, obs: &Obs) -> Result<Image> {
+        let img = obs.as_image().ok_or_else(|| {
+            EnvError::Invalid("AtariPreprocessing: a frame is not an image".into())
+        })?;
+        Ok(if self.cfg.grayscale {
+            grey(img)
+        } else {
+            img.clone()
+        })
+    }
+
+    /// max(buffer 0, buffer 1) resized.
+    fn observation(&self) -> Obs {
+        let mut frame = self.buffers[0].clone().expect("a frame was captured");
+        if self.cfg.frame_skip > 1
+            && let Some(b) = &self.buffers[1]
+        {
+            frame
+                .data
+                .iter_mut()
+                .zip(&b.data)
+                .for_each(|(a, b)| *a = (*a).max(*b));
+        }
+        Obs::Image(resize_area(
+            &frame,
+            self.cfg.screen_size,
+            self.cfg.screen_size,
+        ))
+    }
+}
+
+/// ITU-R 601 luma of an RGB image (a one-channel image is returned as it is).
+pub fn grey(img: &Image) -> Image {
+    if img.channels == 1 {
+        return img.clone();
+    }
+    let data = img
+        .data
+        .chunks_exact(img.channels)
+        .map(|p| ((299 * p[0] as u32 + 587 * p[1] as u32 + 114 * p[2] as u32 + 500) / 1000) as u8)
+        .collect();
+    Image {
+        height: img.height,
+        width: img.width,
+        channels: 1,
+        data,
+    }
+}
+
+/// Area-average resize (cv2's `INTER_AREA` for shrinking): each output pixel is the mean of the
+/// input region it covers, input pixels weighted by their covered fraction, rounded half to even.
+pub fn resize_area(img: &Image, height: usize, width: usize) -> Image {
+    let (sy, sx) = (
+        img.height as f64 / height as f64,
+        img.width as f64 / width as f64,
+    );
+    // Per output index: the input indices it covers with their weights.
+    let spans = |n_out: usize, scale: f64, n_in: usize| -> Vec<Vec<(usize, f64)>> {
+        (0..n_out)
+            .map(|o| {
+                let (lo, hi) = (o as f64 * scale, (o as f64 + 1.0) * scale);
+                (lo.floor() as usize..(hi.ceil() as usize).min(n_in))
+                    .map(|i| (i, (hi.min(i as f64 + 1.0) - lo.max(i as f64)).max(0.0)))
+                    .filter(|(_, w)| *w > 0.0)
+                    .collect()
+            })
+            .collect()
+    };
+    let (rows, cols) = (spans(height, sy, img.height), spans(width, sx, img.width));
+    let c = img.channels;
+    let mut data = vec![0u8; height * width * c];
+    for (r, rw) in rows.iter().enumerate() {
+        for (q, cw) in cols.iter().enumerate() {
+            for ch in 0..c {
+                let mut acc = 0.0;
+                for &(i, wi) in rw {
+                    for &(j, wj) in cw {
+                        acc += wi * wj * img.data[(i * img.width + j) * c + ch] as f64;
+                    }
+                }
+                data[(r * width + q) * c + ch] =
+                    (acc / (sy * sx)).round_ties_even().min(255.0) as u8;
+            }
+        }
+    }
+    Image {
+        height,
+        width,
+        channels: c,
+        data,
+    }
+}
+
+impl<E: Env> Env for AtariPreprocessing<E> {
+    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
+        if let Some(s) = seed {
+            self.rng = StdRng::seed_from_u64(s ^ 0xA7A2_1000);
+        }
+        let (mut obs, mut info) = self.env.reset(seed)?;
+        let noops = if self.cfg.noop_max > 0 {
+            self.rng.random_range(1..=self.cfg.noop_max)
+        } else {
+            0
+        };
+        for _ in 0..noops {
+            let s = self.env.step(&Action::Discrete(0))?;
+            (obs, info) = (s.obs, s.info);
+            if s.terminated || s.truncated {
+                (obs, info) = self.env.reset(None)?;
+            }
+        }
+        self.lives = info.get("lives");
+        self.buffers = [Some(self.capture(&obs)?), None];
+        Ok((self.observation(), info))
+    }
+
+    fn step(&mut self, action: &Action) -> Result<Step> {
+        let fs = self.cfg.frame_skip;
+        let (mut reward, mut last) = (0.0, None);
+        for t in 0..fs {
+            let mut s = self.env.step(action)?;
+            reward += s.reward;
+            if self.cfg.terminal_on_life_loss
+                && let (Some(before), Some(now)) = (self.lives, s.info.get("lives"))
+            {
+                s.terminated |= now < before;
+                self.lives = Some(now);
+            }
+            let end = s.terminated || s.truncated;
+            if !end && t + 2 == fs {
+                self.buffers[1] = Some(self.capture(&s.obs)?);
+            } else if !end && t + 1 == fs {
+                self.buffers[0] = Some(self.capture(&s.obs)?);
+            }
+            last = Some(s);
+            if end {
+                break;
+            }
+        }
+        let s = last.expect("frame_skip ≥ 1");
+        Ok(Step {
+            obs: self.observation(),
+            reward,
+            ..s
+        })
+    }
+
+    fn observation_space(&self) -> &Space {
+        &self.space
+    }
+    fn action_space(&self) -> &Space {
+        self.env.action_space()
+    }
+    fn id(&self) -> &str {
+        self.env.id()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn img(h: usize, w: usize, data: Vec<u8>) -> Image {
+        Image {
+            height: h,
+            width: w,
+            channels: 1,
+            data,
+        }
+    }
+
+    #[test]
+    fn area_resize_averages_covered_pixels() {
+        // 4×4 → 2×2: plain 2×2 block means.
+        let src = img(4, 4, (0..16).map(|v| v as u8 * 10).collect());
+        let out = resize_area(&src, 2, 2);
+        assert_eq!(out.data, vec![25, 45, 105, 125]);
+        // 3 → 2 columns: output 0 covers pixel 0 fully and half of pixel 1.
+        let src = img(1, 3, vec![0, 90, 180]);
+        let out = resize_area(&src, 1, 2);
+        assert_eq!(out.data, vec![30, 150]);
+        let rgb = Image {
+            height: 1,
+            width: 1,
+            channels: 3,
+            data: vec![255, 0, 0],
+        };
+        assert_eq!(grey(&rgb).data, vec![76]);
+    }
+
+    #[test]
+    fn pong_through_the_wrapper_gives_84x84_grey_frames_and_summed_rewards() {
+        let mut env =
+            AtariPreprocessing::new(crate::make("pong").unwrap(), AtariConfig::default()).unwrap();
+        let (obs, _) = env.reset(Some(0)).unwrap();
+        let i = obs.as_image().unwrap();
+        assert_eq!((i.height, i.width, i.channels), (84, 84, 1));
+        let mut total = 0.0;
+        let mut steps = 0;
+        loop {
+            let s = env.step(&Action::Discrete(0)).unwrap();
+            total += s.reward;
+            steps += 1;
+            if s.terminated {
+                break;
+            }
+        }
+        // An idle paddle loses every point: −21 over ≈ a quarter of the raw frames.
+        assert_eq!(total, -21.0);
+        assert!(steps < 1500, "{steps} agent steps");
+        let (a, _) = env.reset(Some(5)).unwrap();
+        let (b, _) = env.reset(Some(5)).unwrap();
+        assert_eq!(a, b, "a seed repeats the no-op start");
+        let bad = AtariPreprocessing::new(crate::make("hopper").unwrap(), AtariConfig::default());
+        assert!(bad.is_err());
+    }
+}

@@ -1,0 +1,111 @@
+//! `serl-bench env render --env pong --frames N --out DIR [--schedule S --stage K] [--seed K]`:
+//! plays N frames with seeded random actions and writes each `--every`-th frame as a PNG — the raw
+//! frame, or with `--schedule` the frame as the agent sees it at stage K — plus `strip.png`, up to
+//! eight of them side by side, so that a person can see the game and what an evolution does to it.
+use super::env_cmd::{EnvArgs, staged};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use serl_envs::{Env, Image, make_with, parse_kwargs};
+use std::path::{Path, PathBuf};
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Env steps to play (random actions drawn from --seed).
+    #[arg(long, default_value_t = 240)]
+    pub frames: usize,
+    /// Keep every K-th frame.
+    #[arg(long, default_value_t = 30)]
+    pub every: usize,
+    /// Folder of the PNGs (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Show the frames as the agent sees them in stage --stage of this schedule.
+    #[arg(long)]
+    pub schedule: Option<String>,
+    #[arg(long, default_value_t = 0, requires = "schedule")]
+    pub stage: usize,
+    /// Seed of the reset, the actions and the schedule's parameters.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+pub fn run(a: &RenderArgs) -> Result<()> {
+    if a.frames == 0 || a.every == 0 {
+        bail!("--frames and --every must be ≥ 1");
+    }
+    let env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
+    if env
+        .observation_space()
+        .as_box()
+        .is_none_or(|b| b.shape.len() != 3)
+    {
+        bail!(
+            "{} has vector observations: `env render` draws image observations (the arcade games)",
+            env.id()
+        );
+    }
+    let mut env: Box<dyn Env> = match &a.schedule {
+        Some(s) => Box::new(staged(env, s, a.stage, a.seed)?),
+        None => env,
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut rng = StdRng::seed_from_u64(a.seed);
+    let (mut obs, _) = env.reset(Some(a.seed))?;
+    let mut kept = Vec::new();
+    for t in 0..a.frames {
+        if t % a.every == 0 {
+            let img = obs.as_image().context("an image observation")?.clone();
+            write(&a.out.join(format!("frame-{t:05}.png")), &img)?;
+            kept.push(img);
+        }
+        let step = env.step(&env.action_space().sample_action(&mut rng))?;
+        obs = if step.terminated || step.truncated {
+            env.reset(None)?.0
+        } else {
+            step.obs
+        };
+    }
+    let strip = side_by_side(&kept[..kept.len().min(8)]);
+    write(&a.out.join("strip.png"), &strip)?;
+    println!(
+        "{} frames and strip.png ({}×{}) in {}",
+        kept.len(),
+        strip.width,
+        strip.height,
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Images of one size side by side with a 4-px white gap.
+fn side_by_side(imgs: &[Image]) -> Image {
+    let (h, w, c) = (imgs[0].height, imgs[0].width, imgs[0].channels);
+    let width = imgs.len() * (w + 4) - 4;
+    let mut data = vec![255u8; h * width * c];
+    for (k, img) in imgs.iter().enumerate() {
+        for r in 0..h {
+            let dst = (r * width + k * (w + 4)) * c;
+            data[dst..dst + w * c].copy_from_slice(&img.data[r * w * c..(r + 1) * w * c]);
+        }
+    }
+    Image {
+        height: h,
+        width,
+        channels: c,
+        data,
+    }
+}
+
+/// An RGB or grey image as a PNG.
+fn write(path: &Path, img: &Image) -> Result<()> {
+    let rgb: Vec<u8> = match img.channels {
+        3 => img.data.clone(),
+        1 => img.data.iter().flat_map(|&v| [v, v, v]).collect(),
+        c => bail!("cannot draw a {c}-channel image"),
+    };
+    crate::plot::write_png(path, (img.width as u32, img.height as u32), &rgb)
+}
