@@ -44,11 +44,11 @@ fn ids_and_aliases_resolve_to_the_v5_tasks_with_gymnasium_spaces() {
             );
         }
     }
-    assert_eq!(registry().len(), 5);
+    assert_eq!(registry().len(), 6);
 }
 
 #[test]
-fn pong_resolves_with_ale_frames_and_its_minimal_action_set() {
+fn pong_and_freeway_resolve_with_ale_frames_and_their_minimal_action_sets() {
     for name in ["PongNative-v0", "pong", "Pong"] {
         let mut env = make(name).unwrap();
         assert_eq!(env.id(), "PongNative-v0");
@@ -63,6 +63,11 @@ fn pong_resolves_with_ale_frames_and_its_minimal_action_set() {
         let (obs, _) = env.reset(Some(0)).unwrap();
         assert!(obs.as_image().is_some());
     }
+    let mut env = make("freeway").unwrap();
+    assert_eq!(env.id(), "FreewayNative-v0");
+    assert_eq!(env.action_space().flat_dim(), 1);
+    assert!(matches!(env.action_space(), Space::Discrete(d) if d.n == 3));
+    assert!(env.reset(Some(0)).unwrap().0.as_image().is_some());
     // A slower computer paddle is a keyword; a bad value is refused.
     assert!(make_with("pong", &kw(&["cpu_speed=1.0"])).is_ok());
     let e = make_with("pong", &kw(&["cpu_speed=-1"]))

@@ -61,6 +61,13 @@ static REGISTRY: &[EnvSpec] = &[
         description: "Atari 2600 Pong's mechanics in Rust, 210×160 RGB frames, one frame per step, 6 actions (docs/games/pong.md)",
         make: |kw| Ok(Box::new(crate::arcade::Pong::from_kwargs(kw)?)),
     },
+    EnvSpec {
+        id: "FreewayNative-v0",
+        aliases: &["freeway"],
+        max_episode_steps: 108_000,
+        description: "Atari 2600 Freeway's mechanics in Rust, 210×160 RGB frames, one frame per step, 3 actions, 8,160-frame game (docs/games/freeway.md)",
+        make: |kw| Ok(Box::new(crate::arcade::Freeway::from_kwargs(kw)?)),
+    },
 ];
 
 /// Every registered environment.

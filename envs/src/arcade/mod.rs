@@ -4,9 +4,12 @@
 //! ([`crate::wrappers`]), as in Gymnasium's `AtariPreprocessing`. Their rules and how they differ from
 //! the Atari originals are in docs/games/.
 //!
-//! - [`pong`]: `PongNative-v0` (alias `pong`).
+//! - [`pong`]: `PongNative-v0` (alias `pong`);
+//! - [`freeway`]: `FreewayNative-v0` (alias `freeway`).
+pub mod freeway;
 pub mod pong;
 
+pub use freeway::Freeway;
 pub use pong::Pong;
 
 /// The ALE screen: rows, columns, channels.
