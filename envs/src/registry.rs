@@ -68,6 +68,13 @@ static REGISTRY: &[EnvSpec] = &[
         description: "Atari 2600 Freeway's mechanics in Rust, 210×160 RGB frames, one frame per step, 3 actions, 8,160-frame game (docs/games/freeway.md)",
         make: |kw| Ok(Box::new(crate::arcade::Freeway::from_kwargs(kw)?)),
     },
+    EnvSpec {
+        id: "RoadRunnerNative-v0",
+        aliases: &["roadrunner", "road_runner"],
+        max_episode_steps: 108_000,
+        description: "Atari 2600 Road Runner's mechanics in Rust, 210×160 RGB frames, one frame per step, 18 actions, 3 lives (docs/games/roadrunner.md)",
+        make: |kw| Ok(Box::new(crate::arcade::RoadRunner::from_kwargs(kw)?)),
+    },
 ];
 
 /// Every registered environment.

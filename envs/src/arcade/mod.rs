@@ -5,12 +5,15 @@
 //! the Atari originals are in docs/games/.
 //!
 //! - [`pong`]: `PongNative-v0` (alias `pong`);
-//! - [`freeway`]: `FreewayNative-v0` (alias `freeway`).
+//! - [`freeway`]: `FreewayNative-v0` (alias `freeway`);
+//! - [`road_runner`]: `RoadRunnerNative-v0` (alias `roadrunner`).
 pub mod freeway;
 pub mod pong;
+pub mod road_runner;
 
 pub use freeway::Freeway;
 pub use pong::Pong;
+pub use road_runner::RoadRunner;
 
 /// The ALE screen: rows, columns, channels.
 pub const HEIGHT: usize = 210;
