@@ -44,7 +44,7 @@ fn ids_and_aliases_resolve_to_the_v5_tasks_with_gymnasium_spaces() {
             );
         }
     }
-    assert_eq!(registry().len(), 7);
+    assert_eq!(registry().len(), 8);
 }
 
 #[test]

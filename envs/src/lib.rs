@@ -8,7 +8,8 @@
 //! - [`wrappers`]: `TimeLimit`, `RecordEpisodeStatistics`, `NormalizeObservation`, `ClipAction`,
 //!   `TransformObservation`; [`vector`]: N copies stepped together with autoreset, on one or two cores;
 //! - [`mujoco`]: the four MuJoCo tasks at Gymnasium 1.4.0 v5 parity (MuJoCo 3.17.0);
-//! - [`arcade`]: native arcade games with Atari-like 210 × 160 frames (`PongNative-v0`, `FreewayNative-v0`, `RoadRunnerNative-v0`);
+//! - [`arcade`]: native arcade games with Atari-like 210 × 160 frames (`PongNative-v0`, `FreewayNative-v0`, `BankHeistNative-v0`,
+//!   `RoadRunnerNative-v0`);
 //! - [`trace`]: replay a state and a list of actions (what `serl-bench env trace` and the parity tests run).
 //!
 //! ```no_run

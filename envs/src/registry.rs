@@ -75,6 +75,13 @@ static REGISTRY: &[EnvSpec] = &[
         description: "Atari 2600 Road Runner's mechanics in Rust, 210×160 RGB frames, one frame per step, 18 actions, 3 lives (docs/games/roadrunner.md)",
         make: |kw| Ok(Box::new(crate::arcade::RoadRunner::from_kwargs(kw)?)),
     },
+    EnvSpec {
+        id: "BankHeistNative-v0",
+        aliases: &["bankheist", "bank_heist"],
+        max_episode_steps: 108_000,
+        description: "Atari 2600 Bank Heist's mechanics in Rust, 210×160 RGB frames, one frame per step, 18 actions, 4 lives (docs/games/bankheist.md)",
+        make: |kw| Ok(Box::new(crate::arcade::BankHeist::from_kwargs(kw)?)),
+    },
 ];
 
 /// Every registered environment.

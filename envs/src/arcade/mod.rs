@@ -5,12 +5,15 @@
 //! the Atari originals are in docs/games/.
 //!
 //! - [`pong`]: `PongNative-v0` (alias `pong`);
+//! - [`bank_heist`]: `BankHeistNative-v0` (alias `bankheist`);
 //! - [`freeway`]: `FreewayNative-v0` (alias `freeway`);
 //! - [`road_runner`]: `RoadRunnerNative-v0` (alias `roadrunner`).
+pub mod bank_heist;
 pub mod freeway;
 pub mod pong;
 pub mod road_runner;
 
+pub use bank_heist::BankHeist;
 pub use freeway::Freeway;
 pub use pong::Pong;
 pub use road_runner::RoadRunner;
