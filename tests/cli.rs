@@ -279,3 +279,43 @@ fn env_render_writes_pong_frames_raw_and_evolved() {
     assert!(!out.exists());
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `train --algo dqn` runs the ALE stack on Pong and writes its run folder; a MuJoCo task is
+/// refused before anything is written.
+#[test]
+fn train_dqn_on_pong_writes_its_run_folder() {
+    let dir = std::env::temp_dir().join(format!("serl-dqn-{}", std::process::id()));
+    let out = dir.join("pong");
+    let o = bin()
+        .args(["train", "--algo", "dqn", "--env", "pong", "--steps", "600"])
+        .args(["--eval-episodes", "1", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "config.json",
+        "metrics.csv",
+        "summary.json",
+        "policy/policy.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(s["final_return"].as_f64().unwrap() >= -21.0);
+    let bad = dir.join("hopper");
+    fails_with(
+        &[
+            "train",
+            "--algo",
+            "dqn",
+            "--env",
+            "hopper",
+            "--out",
+            bad.to_str().unwrap(),
+        ],
+        "image observations",
+    );
+    assert!(!bad.exists());
+    let _ = std::fs::remove_dir_all(dir);
+}

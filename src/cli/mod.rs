@@ -8,6 +8,7 @@ mod render_cmd;
 pub mod run_cmd;
 mod sweep_cmd;
 mod train_cmd;
+mod train_dqn;
 
 use clap::{Arg, ArgAction, ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
 

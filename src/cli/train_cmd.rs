@@ -12,11 +12,12 @@ use serl_envs::{Env, make_with, parse_kwargs};
 use std::path::PathBuf;
 use std::time::Instant;
 
-const ALGOS: &[&str] = Pi0Backbone::NAMES;
+const ALGOS: &[&str] = &["ppo", "wocar-ppo", "dqn"];
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
-    /// Backbone to train: ppo or wocar-ppo (robust PPO with the task's Wocar settings).
+    /// Backbone to train: ppo or wocar-ppo (robust PPO with the task's Wocar settings) on the
+    /// MuJoCo tasks, dqn on the arcade games.
     #[arg(long)]
     pub algo: String,
     #[command(flatten)]
@@ -32,6 +33,12 @@ pub struct TrainArgs {
     /// Episodes of the final deterministic evaluation.
     #[arg(long, default_value_t = 10)]
     pub eval_episodes: usize,
+    /// DQN: the side of the square grey frame the agent sees (AtariPreprocessing's screen_size).
+    #[arg(long, default_value_t = 42)]
+    pub screen: usize,
+    /// DQN: frames stacked into one observation.
+    #[arg(long, default_value_t = 4)]
+    pub stack: usize,
     /// Iterations (rollouts of 2,048 steps) between training checkpoints in `OUT/checkpoint/`;
     /// a run started again with the same `--out` resumes from the last one bit-exactly.
     #[arg(long, default_value_t = 10)]
@@ -64,6 +71,9 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
 }
 
 pub fn train(a: &TrainArgs) -> Result<()> {
+    if a.algo == "dqn" {
+        return super::train_dqn::train(a);
+    }
     let Some(backbone) = Pi0Backbone::parse(&a.algo) else {
         let hint = serl_envs::error::closest(&a.algo, ALGOS.iter().copied())
             .map(|s| format!(" (did you mean `{s}`?)"))

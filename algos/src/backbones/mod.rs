@@ -22,6 +22,7 @@
 //! `wocar_ppo` imports `ppo`, `ppo_hooks` and `train_checkpoint`. π_0 training over these backbones (metrics file,
 //! checkpoint folder, backbone choice) is [`crate::pi0`].
 pub mod behaviour_cloning;
+pub mod dqn;
 pub mod ppo;
 pub mod ppo_hooks;
 pub mod ppo_log;

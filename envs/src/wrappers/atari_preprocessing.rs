@@ -57,11 +57,16 @@ impl<E: Env> AtariPreprocessing<E> {
                 "AtariPreprocessing needs image observations".into(),
             ));
         };
-        if b.dtype != DType::U8 || b.shape.len() != 3 || cfg.frame_skip == 0 || cfg.screen_size == 0
-        {
+        if b.dtype != DType::U8 || b.shape.len() != 3 {
             return Err(EnvError::Invalid(format!(
-                "AtariPreprocessing needs u8 frames (h, w, c) and frame_skip, screen_size ≥ 1; got {:?}, {cfg:?}",
-                b.shape
+                "AtariPreprocessing needs image observations (u8 frames h × w × c); {} gives {}",
+                env.id(),
+                env.observation_space()
+            )));
+        }
+        if cfg.frame_skip == 0 || cfg.screen_size == 0 {
+            return Err(EnvError::Invalid(format!(
+                "AtariPreprocessing: frame_skip and screen_size must be ≥ 1, got {cfg:?}"
             )));
         }
         let c = if cfg.grayscale { 1 } else { b.shape[2] };

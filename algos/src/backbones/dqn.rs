@@ -1,0 +1,476 @@
+//! DQN (Mnih et al. 2015) for discrete actions on image observations, with the usual extensions
+//! as settings, in CleanRL's `dqn_atari.py` order:
+//!
+//! - ε-greedy acting, ε linear from `eps_start` to `eps_end` over `eps_fraction` of the steps;
+//! - a replay buffer of `buffer_size` transitions. Each step's observation is stored once, and a
+//!   transition's next observation is the following step's, so a stacked frame costs one copy
+//!   per step. Observations are bytes, scaled by 1/255 when fed to the network;
+//! - every `train_freq` steps after `learning_starts`, one Adam step on a minibatch of Huber
+//!   losses (δ = 1) between Q(s, a) and y = r + γ (1 − d) Q′(s′, a′). With `double`, a′ is the
+//!   online network's argmax (van Hasselt et al. 2016); otherwise it is Q′'s own max;
+//! - the target network Q′ is copied from Q every `target_update` steps;
+//! - `dueling` (Wang et al. 2016): the network's last layer has 1 + |A| outputs (V, A) and
+//!   Q = V + A − mean(A).
+//!
+//! The network is a ReLU MLP over the flattened frame (`hidden`). The Nature CNN is left out
+//! here; see docs/games/ for the observation size that keeps a CPU run short.
+use crate::error::{AlgoError, Result};
+use crate::nn::dense::{self, Adam, Dense, Tape};
+use crate::nn::{Activation, MlpConfig, device};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use serl_envs::{Action, Env, Obs, Space};
+
+/// DQN's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnConfig {
+    pub total_steps: usize,
+    pub buffer_size: usize,
+    pub learning_starts: usize,
+    pub batch_size: usize,
+    pub gamma: f32,
+    pub learning_rate: f64,
+    pub train_freq: usize,
+    pub target_update: usize,
+    pub eps_start: f64,
+    pub eps_end: f64,
+    pub eps_fraction: f64,
+    pub hidden: Vec<usize>,
+    pub dueling: bool,
+    pub double: bool,
+    pub seed: u64,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        Self {
+            total_steps: 500_000,
+            buffer_size: 100_000,
+            learning_starts: 10_000,
+            batch_size: 32,
+            gamma: 0.99,
+            learning_rate: 1e-4,
+            train_freq: 4,
+            target_update: 1000,
+            eps_start: 1.0,
+            eps_end: 0.01,
+            eps_fraction: 0.1,
+            hidden: vec![256, 256],
+            dueling: true,
+            double: true,
+            seed: 0,
+        }
+    }
+}
+
+/// A trained Q-network: acts greedily.
+pub struct DqnPolicy {
+    pub net: Dense,
+    pub actions: usize,
+    pub dueling: bool,
+}
+
+impl DqnPolicy {
+    /// Q(s, ·) of `rows` observations (bytes / 255).
+    pub fn q_values(&self, x: &[f32], rows: usize) -> Vec<f32> {
+        let out = self.net.forward(x, rows);
+        combine(&out, self.actions, self.dueling)
+    }
+    /// The greedy action on an image observation.
+    pub fn act(&self, obs: &Obs) -> Result<usize> {
+        let x = scaled(obs)?;
+        if x.len() != self.net.input_size() {
+            return Err(AlgoError::Invalid(format!(
+                "DQN acts on {} values, got {}",
+                self.net.input_size(),
+                x.len()
+            )));
+        }
+        Ok(argmax(&self.q_values(&x, 1)))
+    }
+}
+
+/// Q from the network's output rows: itself, or V + A − mean(A) when dueling.
+fn combine(out: &[f32], a: usize, dueling: bool) -> Vec<f32> {
+    if !dueling {
+        return out.to_vec();
+    }
+    out.chunks_exact(a + 1)
+        .flat_map(|row| {
+            let mean = row[1..].iter().sum::<f32>() / a as f32;
+            row[1..].iter().map(move |adv| row[0] + adv - mean)
+        })
+        .collect()
+}
+
+/// ∂L/∂output from ∂L/∂Q (the transpose of [`combine`]).
+fn uncombine(dq: &[f32], a: usize, dueling: bool) -> Vec<f32> {
+    if !dueling {
+        return dq.to_vec();
+    }
+    dq.chunks_exact(a)
+        .flat_map(|row| {
+            let sum: f32 = row.iter().sum();
+            std::iter::once(sum).chain(row.iter().map(move |d| d - sum / a as f32))
+        })
+        .collect()
+}
+
+fn argmax(v: &[f32]) -> usize {
+    (0..v.len()).fold(0, |k, i| if v[i] > v[k] { i } else { k })
+}
+
+fn scaled(obs: &Obs) -> Result<Vec<f32>> {
+    let img = obs
+        .as_image()
+        .ok_or_else(|| AlgoError::Invalid("DQN needs image observations".into()))?;
+    Ok(img.data.iter().map(|&v| v as f32 / 255.0).collect())
+}
+
+/// The replay buffer: observation t at slot t mod capacity, with its action, reward and end.
+struct Replay {
+    dim: usize,
+    cap: usize,
+    obs: Vec<u8>,
+    /// The observation after slot t when the episode ended there (the next slot holds a reset).
+    last_obs: Vec<Option<Vec<u8>>>,
+    actions: Vec<usize>,
+    rewards: Vec<f32>,
+    terminal: Vec<bool>,
+    len: usize,
+    next: usize,
+}
+
+impl Replay {
+    fn new(dim: usize, cap: usize) -> Self {
+        Self {
+            dim,
+            cap,
+            obs: vec![0; dim * cap],
+            last_obs: vec![None; cap],
+            actions: vec![0; cap],
+            rewards: vec![0.0; cap],
+            terminal: vec![false; cap],
+            len: 0,
+            next: 0,
+        }
+    }
+    /// Stores (s, a, r, terminated) and, when the episode ended, its final observation.
+    fn push(&mut self, s: &[u8], a: usize, r: f32, terminated: bool, end_obs: Option<Vec<u8>>) {
+        let i = self.next;
+        self.obs[i * self.dim..(i + 1) * self.dim].copy_from_slice(s);
+        (self.actions[i], self.rewards[i], self.terminal[i]) = (a, r, terminated);
+        self.last_obs[i] = end_obs;
+        self.next = (i + 1) % self.cap;
+        self.len = (self.len + 1).min(self.cap);
+    }
+    /// A slot whose next observation is known: every stored one but the newest.
+    fn sample(&self, rng: &mut StdRng) -> usize {
+        loop {
+            let i = rng.random_range(0..self.len);
+            if (i + 1) % self.cap != self.next || self.last_obs[i].is_some() {
+                return i;
+            }
+        }
+    }
+    fn next_obs(&self, i: usize) -> &[u8] {
+        match &self.last_obs[i] {
+            Some(o) => o,
+            None => {
+                let j = (i + 1) % self.cap;
+                &self.obs[j * self.dim..(j + 1) * self.dim]
+            }
+        }
+    }
+}
+
+/// One logged row.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct DqnLogRow {
+    pub step: usize,
+    pub epsilon: f64,
+    pub loss: f32,
+    /// The return of the episode that ended at this step, if one did.
+    pub episodic_return: Option<f64>,
+}
+
+fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<(usize, usize)> {
+    let Space::Discrete(d) = env.action_space() else {
+        return Err(AlgoError::Invalid("DQN needs discrete actions".into()));
+    };
+    let dim = match env.observation_space() {
+        Space::Box(b) if b.shape.len() == 3 => b.shape.iter().product(),
+        _ => return Err(AlgoError::Invalid("DQN needs image observations".into())),
+    };
+    if cfg.batch_size == 0 || cfg.train_freq == 0 || cfg.target_update == 0 || cfg.buffer_size < 2 {
+        return Err(AlgoError::Invalid(
+            "DQN: batch_size, train_freq and target_update ≥ 1, buffer_size ≥ 2".into(),
+        ));
+    }
+    Ok((dim, d.n))
+}
+
+/// The learner: online and target networks with Adam.
+struct Learner {
+    q: Dense,
+    target: Dense,
+    grads: Dense,
+    adam: Adam,
+    tape: Tape,
+}
+
+/// One minibatch update; returns the mean Huber loss.
+fn update(l: &mut Learner, rb: &Replay, cfg: &DqnConfig, a: usize, rng: &mut StdRng) -> f32 {
+    let (bs, dim) = (cfg.batch_size, rb.dim);
+    let idx: Vec<usize> = (0..bs).map(|_| rb.sample(rng)).collect();
+    let scale = |rows: Vec<&[u8]>| -> Vec<f32> {
+        rows.into_iter()
+            .flat_map(|r| r.iter().map(|&v| v as f32 / 255.0))
+            .collect()
+    };
+    let s = scale(
+        idx.iter()
+            .map(|&i| &rb.obs[i * dim..(i + 1) * dim])
+            .collect(),
+    );
+    let s2 = scale(idx.iter().map(|&i| rb.next_obs(i)).collect());
+    let q2t = combine(&l.target.forward(&s2, bs), a, cfg.dueling);
+    let q2o = if cfg.double {
+        combine(&l.q.forward(&s2, bs), a, cfg.dueling)
+    } else {
+        q2t.clone()
+    };
+    l.q.forward_tape(&s, bs, &mut l.tape);
+    let q = combine(l.tape.output(), a, cfg.dueling);
+    let (mut dq, mut loss) = (vec![0f32; bs * a], 0f32);
+    for (k, &i) in idx.iter().enumerate() {
+        let next = argmax(&q2o[k * a..(k + 1) * a]);
+        let boot = if rb.terminal[i] {
+            0.0
+        } else {
+            q2t[k * a + next]
+        };
+        let y = rb.rewards[i] + cfg.gamma * boot;
+        let d = q[k * a + rb.actions[i]] - y;
+        loss += if d.abs() <= 1.0 {
+            0.5 * d * d
+        } else {
+            d.abs() - 0.5
+        };
+        dq[k * a + rb.actions[i]] = d.clamp(-1.0, 1.0) / bs as f32;
+    }
+    let dout = uncombine(&dq, a, cfg.dueling);
+    l.q.backward(&l.tape, &dout, Some(&mut l.grads), false);
+    l.adam.step(cfg.learning_rate, &mut l.q, &l.grads);
+    dense::zero(&mut l.grads);
+    loss / bs as f32
+}
+
+/// Trains DQN in `env` (image observations, discrete actions) for `cfg.total_steps` steps;
+/// `on_log` sees a row at every episode end and every 1,000 steps.
+pub fn train(
+    env: &mut dyn Env,
+    cfg: &DqnConfig,
+    on_log: &mut dyn FnMut(&DqnLogRow),
+) -> Result<DqnPolicy> {
+    let (dim, a) = check(env, cfg)?;
+    let _ftz = dense::FlushSubnormals::new();
+    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let outputs = if cfg.dueling { a + 1 } else { a };
+    let sizes = std::iter::once(dim)
+        .chain(cfg.hidden.iter().copied())
+        .chain(std::iter::once(outputs))
+        .collect();
+    let q = Dense::from_mlp(&MlpConfig::new(sizes, Activation::Relu).init(&device(), &mut rng));
+    let mut l = Learner {
+        target: q.clone(),
+        grads: q.zeros_like(),
+        adam: Adam::new(&q),
+        tape: Tape::default(),
+        q,
+    };
+    let mut rb = Replay::new(dim, cfg.buffer_size);
+    let (mut obs, _) = env.reset(Some(cfg.seed))?;
+    let (mut ret, mut loss) = (0.0, 0.0);
+    let explore = (cfg.eps_fraction * cfg.total_steps as f64).max(1.0);
+    for step in 0..cfg.total_steps {
+        let eps = cfg.eps_start + (cfg.eps_end - cfg.eps_start) * (step as f64 / explore).min(1.0);
+        let x = scaled(&obs)?;
+        let action = if rng.random_bool(eps.clamp(0.0, 1.0)) {
+            rng.random_range(0..a)
+        } else {
+            argmax(&combine(&l.q.forward(&x, 1), a, cfg.dueling))
+        };
+        let s = env.step(&Action::Discrete(action))?;
+        ret += s.reward;
+        let bytes = |o: &Obs| o.as_image().map(|i| i.data.clone()).unwrap_or_default();
+        let end = s.terminated || s.truncated;
+        let cur = bytes(&obs);
+        rb.push(
+            &cur,
+            action,
+            s.reward as f32,
+            s.terminated,
+            end.then(|| bytes(&s.obs)),
+        );
+        let mut row = None;
+        obs = if end {
+            row = Some(ret);
+            ret = 0.0;
+            env.reset(None)?.0
+        } else {
+            s.obs
+        };
+        if step >= cfg.learning_starts && step % cfg.train_freq == 0 && rb.len > 1 {
+            loss = update(&mut l, &rb, cfg, a, &mut rng);
+        }
+        if step % cfg.target_update == 0 {
+            l.target = l.q.clone();
+        }
+        if row.is_some() || step % 1000 == 0 {
+            on_log(&DqnLogRow {
+                step,
+                epsilon: eps,
+                loss,
+                episodic_return: row,
+            });
+        }
+    }
+    Ok(DqnPolicy {
+        net: l.q,
+        actions: a,
+        dueling: cfg.dueling,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serl_envs::{BoxSpace, DType, Discrete, Image, Info, Step};
+
+    /// A contextual bandit on a 1 × 2 image: the lit pixel names the rewarded action (+1, else
+    /// 0); episodes of 8 steps.
+    struct Lights {
+        rng: StdRng,
+        good: usize,
+        t: usize,
+        obs_space: Space,
+        act_space: Space,
+    }
+
+    impl Lights {
+        fn new() -> Self {
+            Self {
+                rng: StdRng::seed_from_u64(0),
+                good: 0,
+                t: 0,
+                obs_space: Space::Box(BoxSpace::uniform(0.0, 255.0, vec![1, 2, 1], DType::U8)),
+                act_space: Space::Discrete(Discrete { n: 2 }),
+            }
+        }
+        fn obs(&mut self) -> Obs {
+            self.good = self.rng.random_range(0..2);
+            let mut data = vec![0u8; 2];
+            data[self.good] = 255;
+            Obs::Image(Image {
+                height: 1,
+                width: 2,
+                channels: 1,
+                data,
+            })
+        }
+    }
+
+    impl Env for Lights {
+        fn reset(&mut self, seed: Option<u64>) -> serl_envs::Result<(Obs, Info)> {
+            if let Some(s) = seed {
+                self.rng = StdRng::seed_from_u64(s);
+            }
+            self.t = 0;
+            Ok((self.obs(), Info::default()))
+        }
+        fn step(&mut self, action: &Action) -> serl_envs::Result<Step> {
+            let Action::Discrete(a) = *action else {
+                panic!()
+            };
+            let reward = if a == self.good { 1.0 } else { 0.0 };
+            self.t += 1;
+            Ok(Step {
+                obs: self.obs(),
+                reward,
+                terminated: self.t == 8,
+                truncated: false,
+                info: Info::default(),
+            })
+        }
+        fn observation_space(&self) -> &Space {
+            &self.obs_space
+        }
+        fn action_space(&self) -> &Space {
+            &self.act_space
+        }
+        fn id(&self) -> &str {
+            "Lights"
+        }
+    }
+
+    /// DQN (dueling, double) learns the bandit: the greedy policy picks the lit action; the
+    /// dueling head's gradient is the transpose of its forward map; a seed repeats the run.
+    #[test]
+    fn dqn_learns_a_contextual_bandit_and_repeats_with_a_seed() {
+        let cfg = DqnConfig {
+            total_steps: 3000,
+            learning_starts: 200,
+            buffer_size: 2000,
+            target_update: 200,
+            learning_rate: 1e-3,
+            hidden: vec![16],
+            gamma: 0.5,
+            ..DqnConfig::default()
+        };
+        let p = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
+        for good in 0..2 {
+            let mut data = vec![0u8; 2];
+            data[good] = 255;
+            let obs = Obs::Image(Image {
+                height: 1,
+                width: 2,
+                channels: 1,
+                data,
+            });
+            assert_eq!(p.act(&obs).unwrap(), good);
+        }
+        let again = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
+        assert_eq!(
+            p.net.params().collect::<Vec<_>>(),
+            again.net.params().collect::<Vec<_>>()
+        );
+        // ⟨uncombine(dq), out⟩ = ⟨dq, combine(out)⟩ for the linear dueling map.
+        let out = [0.3f32, -1.0, 2.0, 0.5];
+        let dq = [0.7f32, -0.2, 1.1];
+        let lhs: f32 = uncombine(&dq, 3, true)
+            .iter()
+            .zip(&out)
+            .map(|(a, b)| a * b)
+            .sum();
+        let rhs: f32 = dq
+            .iter()
+            .zip(combine(&out, 3, true))
+            .map(|(a, b)| a * b)
+            .sum();
+        assert!((lhs - rhs).abs() < 1e-6);
+        assert!(
+            train(
+                &mut Lights::new(),
+                &DqnConfig {
+                    batch_size: 0,
+                    ..cfg
+                },
+                &mut |_| {}
+            )
+            .is_err()
+        );
+    }
+}
