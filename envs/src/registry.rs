@@ -59,28 +59,44 @@ static REGISTRY: &[EnvSpec] = &[
         aliases: &["pong"],
         max_episode_steps: 108_000,
         description: "Atari 2600 Pong's mechanics in Rust, 210×160 RGB frames, one frame per step, 6 actions (docs/games/pong.md)",
-        make: |kw| Ok(Box::new(crate::arcade::Pong::from_kwargs(kw)?)),
+        make: |kw| {
+            Ok(Box::new(
+                crate::arcade::Arcade::<crate::arcade::Pong>::from_kwargs(kw)?,
+            ))
+        },
     },
     EnvSpec {
         id: "FreewayNative-v0",
         aliases: &["freeway"],
         max_episode_steps: 108_000,
         description: "Atari 2600 Freeway's mechanics in Rust, 210×160 RGB frames, one frame per step, 3 actions, 8,160-frame game (docs/games/freeway.md)",
-        make: |kw| Ok(Box::new(crate::arcade::Freeway::from_kwargs(kw)?)),
+        make: |kw| {
+            Ok(Box::new(
+                crate::arcade::Arcade::<crate::arcade::Freeway>::from_kwargs(kw)?,
+            ))
+        },
     },
     EnvSpec {
         id: "RoadRunnerNative-v0",
         aliases: &["roadrunner", "road_runner"],
         max_episode_steps: 108_000,
         description: "Atari 2600 Road Runner's mechanics in Rust, 210×160 RGB frames, one frame per step, 18 actions, 3 lives (docs/games/roadrunner.md)",
-        make: |kw| Ok(Box::new(crate::arcade::RoadRunner::from_kwargs(kw)?)),
+        make: |kw| {
+            Ok(Box::new(
+                crate::arcade::Arcade::<crate::arcade::RoadRunner>::from_kwargs(kw)?,
+            ))
+        },
     },
     EnvSpec {
         id: "BankHeistNative-v0",
         aliases: &["bankheist", "bank_heist"],
         max_episode_steps: 108_000,
         description: "Atari 2600 Bank Heist's mechanics in Rust, 210×160 RGB frames, one frame per step, 18 actions, 4 lives (docs/games/bankheist.md)",
-        make: |kw| Ok(Box::new(crate::arcade::BankHeist::from_kwargs(kw)?)),
+        make: |kw| {
+            Ok(Box::new(
+                crate::arcade::Arcade::<crate::arcade::BankHeist>::from_kwargs(kw)?,
+            ))
+        },
     },
 ];
 

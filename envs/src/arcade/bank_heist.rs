@@ -10,13 +10,12 @@
 //! city (another street plan, full fuel, fresh banks). Being caught or running out of fuel costs
 //! one of four lives; the game ends when they are gone. Actions are the ALE's 18; the city plans
 //! and bank sites come from the reset's seed.
-use super::{Canvas, frame_space};
-use crate::core::{Action, Env, Info, Obs, Step};
-use crate::error::{EnvError, Result};
+use super::{Canvas, Game};
+use crate::core::Info;
+use crate::error::Result;
 use crate::kwargs::KwReader;
-use crate::spaces::{Discrete, Space};
+use rand::Rng;
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
 use std::collections::VecDeque;
 
 const WALL: [u8; 3] = [110, 156, 66];
@@ -84,19 +83,11 @@ pub struct BankHeist {
     score: u32,
     frame: u32,
     respawn_in: u32,
-    canvas: Canvas,
-    rng: StdRng,
-    obs_space: Space,
-    act_space: Space,
-    needs_reset: Option<bool>,
 }
 
 impl BankHeist {
-    pub const ID: &'static str = "BankHeistNative-v0";
-
-    pub fn from_kwargs(kw: &mut KwReader) -> Result<Self> {
-        let _ = kw;
-        Ok(Self {
+    fn new() -> Self {
+        Self {
             open: [[false; COLS]; ROWS],
             car: (0, EXIT_ROW),
             heading: (0, 0),
@@ -110,12 +101,7 @@ impl BankHeist {
             score: 0,
             frame: 0,
             respawn_in: 0,
-            canvas: Canvas::default(),
-            rng: StdRng::seed_from_u64(0),
-            obs_space: frame_space(),
-            act_space: Space::Discrete(Discrete { n: 18 }),
-            needs_reset: None,
-        })
+        }
     }
 
     /// Points so far and lives left.
@@ -126,14 +112,14 @@ impl BankHeist {
     /// A new city: horizontal streets on every 4th row (whole width, so every street connects),
     /// vertical streets on every 4th column with about a third of their blocks closed; fresh
     /// banks, no police, full fuel, the car at the entrance.
-    fn new_city(&mut self) {
+    fn new_city(&mut self, rng: &mut StdRng) {
         self.open = [[false; COLS]; ROWS];
         for r in (0..ROWS).step_by(4) {
             self.open[r] = [true; COLS];
         }
         for c in (0..COLS).step_by(4) {
             for block in 0..ROWS / 4 {
-                if self.rng.random_bool(0.67) {
+                if rng.random_bool(0.67) {
                     for r in block * 4..=block * 4 + 4 {
                         self.open[r][c] = true;
                     }
@@ -148,16 +134,13 @@ impl BankHeist {
         self.car = (0, EXIT_ROW);
         self.heading = (0, 0);
         for _ in 0..3 {
-            self.open_bank();
+            self.open_bank(rng);
         }
     }
 
-    fn open_bank(&mut self) {
+    fn open_bank(&mut self, rng: &mut StdRng) {
         loop {
-            let cell = (
-                self.rng.random_range(2..COLS),
-                self.rng.random_range(0..ROWS),
-            );
+            let cell = (rng.random_range(2..COLS), rng.random_range(0..ROWS));
             let (c, r) = cell;
             if self.open[r][c] && cell != self.car && !self.banks.contains(&cell) {
                 self.banks.push(cell);
@@ -221,7 +204,7 @@ impl BankHeist {
     }
 
     /// One frame of play; returns (reward, life lost).
-    fn play(&mut self, action: usize) -> (f64, bool) {
+    fn play(&mut self, action: usize, rng: &mut StdRng) -> (f64, bool) {
         let (dx, dy, fire) = MOVES[action];
         let mut reward = 0.0;
         if fire && self.dynamite.is_none() {
@@ -229,7 +212,7 @@ impl BankHeist {
         }
         if self.frame.is_multiple_of(CAR_FRAMES) {
             if self.drive(dx, dy) {
-                self.new_city();
+                self.new_city(rng);
                 return (0.0, false);
             }
             if let Some(i) = self.banks.iter().position(|b| *b == self.car) {
@@ -237,7 +220,7 @@ impl BankHeist {
                 self.robbed_here += 1;
                 reward += 10.0 * self.robbed_here as f64;
                 self.pending.push((self.car, POLICE_DELAY));
-                self.open_bank();
+                self.open_bank(rng);
             }
         }
         for (cell, left) in &mut self.pending {
@@ -266,8 +249,7 @@ impl BankHeist {
         (reward, lost)
     }
 
-    fn render(&mut self) -> Obs {
-        let c = &mut self.canvas;
+    fn paint(&self, c: &mut Canvas) {
         c.clear(WALL);
         for (r, row) in self.open.iter().enumerate() {
             for (col, open) in row.iter().enumerate() {
@@ -298,10 +280,9 @@ impl BankHeist {
         for k in 0..self.lives as i64 {
             c.rect(100 + 10 * k, 190, 6, 4, CAR);
         }
-        Obs::Image(c.image())
     }
 
-    fn info(&self) -> Info {
+    fn status(&self) -> Info {
         let mut info = Info::default();
         info.insert("lives", self.lives as f64);
         info.insert("score", self.score as f64);
@@ -310,32 +291,23 @@ impl BankHeist {
     }
 }
 
-impl Env for BankHeist {
-    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
-        if let Some(s) = seed {
-            self.rng = StdRng::seed_from_u64(s);
-        }
-        (self.lives, self.score, self.frame, self.respawn_in) = (LIVES, 0, 0, 0);
-        self.new_city();
-        self.needs_reset = Some(false);
-        Ok((self.render(), self.info()))
-    }
+impl Game for BankHeist {
+    const ID: &'static str = "BankHeistNative-v0";
+    const ACTIONS: usize = 18;
 
-    fn step(&mut self, action: &Action) -> Result<Step> {
-        match self.needs_reset {
-            None => return Err(EnvError::StepBeforeReset),
-            Some(true) => return Err(EnvError::StepAfterDone),
-            Some(false) => {}
-        }
-        action.validate(&self.act_space)?;
-        let Action::Discrete(a) = *action else {
-            unreachable!("validated as discrete")
-        };
+    fn from_kwargs(_kw: &mut KwReader) -> Result<Self> {
+        Ok(BankHeist::new())
+    }
+    fn restart(&mut self, rng: &mut StdRng) {
+        (self.lives, self.score, self.frame, self.respawn_in) = (LIVES, 0, 0, 0);
+        self.new_city(rng);
+    }
+    fn frame(&mut self, a: usize, rng: &mut StdRng) -> (f64, bool) {
         let mut reward = 0.0;
         if self.respawn_in > 0 {
             self.respawn_in -= 1;
         } else {
-            let (r, lost) = self.play(a);
+            let (r, lost) = self.play(a, rng);
             reward = r;
             self.score += r as u32;
             if lost {
@@ -348,46 +320,23 @@ impl Env for BankHeist {
             }
         }
         self.frame += 1;
-        let terminated = self.lives == 0;
-        self.needs_reset = Some(terminated);
-        Ok(Step {
-            obs: self.render(),
-            reward,
-            terminated,
-            truncated: false,
-            info: self.info(),
-        })
+        (reward, self.lives == 0)
     }
-
-    fn observation_space(&self) -> &Space {
-        &self.obs_space
+    fn draw(&self, canvas: &mut Canvas) {
+        self.paint(canvas);
     }
-    fn action_space(&self) -> &Space {
-        &self.act_space
-    }
-    fn id(&self) -> &str {
-        Self::ID
+    fn info(&self) -> Info {
+        self.status()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kwargs::Kwargs;
 
     fn game(seed: u64, cap: usize, policy: &mut dyn FnMut(&BankHeist) -> usize) -> (f64, usize) {
-        let kw = Kwargs::new();
-        let mut env = BankHeist::from_kwargs(&mut KwReader::new(BankHeist::ID, &kw)).unwrap();
-        env.reset(Some(seed)).unwrap();
-        let (mut ret, mut frames) = (0.0, 0);
-        loop {
-            let s = env.step(&Action::Discrete(policy(&env))).unwrap();
-            ret += s.reward;
-            frames += 1;
-            if s.terminated || frames == cap {
-                return (ret, frames);
-            }
-        }
+        let (ret, frames, _) = super::super::play::<BankHeist>(seed, cap, policy);
+        (ret, frames)
     }
 
     /// Standing still scores nothing and never ends (no fuel is used); driving to the nearest
@@ -404,11 +353,8 @@ mod tests {
             else {
                 return 0;
             };
-            let mut probe = BankHeist {
-                car: bank,
-                ..e.clone_city()
-            };
-            probe.open = e.open;
+            let mut probe = BankHeist::new();
+            (probe.open, probe.car) = (e.open, bank);
             let next = probe.towards_car(e.car);
             match (
                 next.0 as i64 - e.car.0 as i64,
@@ -428,15 +374,5 @@ mod tests {
             "same seed, same game"
         );
         assert!(r1 >= 60.0, "robbing banks scores: {r1} in {f1} frames");
-    }
-
-    impl BankHeist {
-        /// A copy of the street plan alone (for the test's path finder).
-        fn clone_city(&self) -> BankHeist {
-            let kw = Kwargs::new();
-            let mut b = BankHeist::from_kwargs(&mut KwReader::new(BankHeist::ID, &kw)).unwrap();
-            b.open = self.open;
-            b
-        }
     }
 }

@@ -8,13 +8,12 @@
 //! moment. The game lasts 2 min 16 s of Atari time (8,160 frames) and then ends (`terminated`).
 //! Actions are ALE Freeway's minimal set: NOOP, UP, DOWN. The cars' starting positions are drawn
 //! from the reset's seed.
-use super::{Canvas, WIDTH, frame_space};
-use crate::core::{Action, Env, Info, Obs, Step};
+use super::{Canvas, Game, WIDTH};
+use crate::core::Info;
 use crate::error::{EnvError, Result};
 use crate::kwargs::KwReader;
-use crate::spaces::{Discrete, Space};
+use rand::Rng;
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
 
 const ROAD: [u8; 3] = [142, 142, 142];
 const PAVEMENT: [u8; 3] = [170, 170, 170];
@@ -61,20 +60,14 @@ pub struct Freeway {
     cars: [f64; LANES],
     score: u32,
     frame: u32,
-    canvas: Canvas,
     road: Canvas,
-    rng: StdRng,
-    obs_space: Space,
-    act_space: Space,
-    needs_reset: Option<bool>,
 }
 
 impl Freeway {
-    pub const ID: &'static str = "FreewayNative-v0";
     /// ALE Freeway's minimal action set.
-    pub const ACTIONS: [&'static str; 3] = ["NOOP", "UP", "DOWN"];
+    pub const ACTION_NAMES: [&'static str; 3] = ["NOOP", "UP", "DOWN"];
 
-    pub fn from_kwargs(kw: &mut KwReader) -> Result<Self> {
+    fn new(kw: &mut KwReader) -> Result<Self> {
         let speed_scale = kw.f64("speed_scale", 1.0)?;
         let chicken_speed = kw.f64("chicken_speed", 1.0)?;
         if !(speed_scale.is_finite()
@@ -94,12 +87,7 @@ impl Freeway {
             cars: [0.0; LANES],
             score: 0,
             frame: 0,
-            canvas: Canvas::default(),
             road: road(),
-            rng: StdRng::seed_from_u64(0),
-            obs_space: frame_space(),
-            act_space: Space::Discrete(Discrete { n: 3 }),
-            needs_reset: None,
         })
     }
 
@@ -128,9 +116,8 @@ impl Freeway {
         })
     }
 
-    fn render(&mut self) -> Obs {
-        let c = &mut self.canvas;
-        c.data.copy_from_slice(&self.road.data);
+    fn paint(&self, c: &mut Canvas) {
+        c.copy_from(&self.road);
         c.number(self.score, 40, 2, 3, SCORE);
         let r = |v: f64| v.round() as i64;
         for (i, x) in self.cars.iter().enumerate() {
@@ -146,10 +133,9 @@ impl Freeway {
             );
         }
         c.rect(r(CHICKEN_X), r(self.chicken_y), 6, 8, CHICKEN);
-        Obs::Image(c.image())
     }
 
-    fn info(&self) -> Info {
+    fn status(&self) -> Info {
         let mut info = Info::default();
         info.insert("score", self.score as f64);
         info.insert("frames_left", (GAME_FRAMES - self.frame) as f64);
@@ -178,29 +164,20 @@ fn road() -> Canvas {
     c
 }
 
-impl Env for Freeway {
-    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
-        if let Some(s) = seed {
-            self.rng = StdRng::seed_from_u64(s);
-        }
+impl Game for Freeway {
+    const ID: &'static str = "FreewayNative-v0";
+    const ACTIONS: usize = 3;
+
+    fn from_kwargs(kw: &mut KwReader) -> Result<Self> {
+        Freeway::new(kw)
+    }
+    fn restart(&mut self, rng: &mut StdRng) {
         for x in &mut self.cars {
-            *x = self.rng.random_range(0.0..WIDTH as f64);
+            *x = rng.random_range(0.0..WIDTH as f64);
         }
         (self.chicken_y, self.stunned, self.score, self.frame) = (START_Y, 0, 0, 0);
-        self.needs_reset = Some(false);
-        Ok((self.render(), self.info()))
     }
-
-    fn step(&mut self, action: &Action) -> Result<Step> {
-        match self.needs_reset {
-            None => return Err(EnvError::StepBeforeReset),
-            Some(true) => return Err(EnvError::StepAfterDone),
-            Some(false) => {}
-        }
-        action.validate(&self.act_space)?;
-        let Action::Discrete(a) = *action else {
-            unreachable!("validated as discrete")
-        };
+    fn frame(&mut self, a: usize, _rng: &mut StdRng) -> (f64, bool) {
         for i in 0..LANES {
             self.cars[i] = (self.cars[i] + self.lane_speed(i)).rem_euclid(WIDTH as f64);
         }
@@ -225,48 +202,24 @@ impl Env for Freeway {
             self.chicken_y = START_Y;
         }
         self.frame += 1;
-        let terminated = self.frame >= GAME_FRAMES;
-        self.needs_reset = Some(terminated);
-        Ok(Step {
-            obs: self.render(),
-            reward,
-            terminated,
-            truncated: false,
-            info: self.info(),
-        })
+        (reward, self.frame >= GAME_FRAMES)
     }
-
-    fn observation_space(&self) -> &Space {
-        &self.obs_space
+    fn draw(&self, canvas: &mut Canvas) {
+        self.paint(canvas);
     }
-    fn action_space(&self) -> &Space {
-        &self.act_space
-    }
-    fn id(&self) -> &str {
-        Self::ID
+    fn info(&self) -> Info {
+        self.status()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kwargs::Kwargs;
 
     fn game(seed: u64, policy: &mut dyn FnMut(&Freeway) -> usize) -> (f64, u32) {
-        let kw = Kwargs::new();
-        let mut env = Freeway::from_kwargs(&mut KwReader::new(Freeway::ID, &kw)).unwrap();
-        env.reset(Some(seed)).unwrap();
-        let (mut ret, mut frames) = (0.0, 0);
-        loop {
-            let a = policy(&env);
-            let s = env.step(&Action::Discrete(a)).unwrap();
-            ret += s.reward;
-            frames += 1;
-            if s.terminated {
-                assert_eq!(s.info.get("score"), Some(ret));
-                return (ret, frames);
-            }
-        }
+        let (ret, frames, env) = super::super::play::<Freeway>(seed, usize::MAX, policy);
+        assert_eq!(env.game().score() as f64, ret);
+        (ret, frames as u32)
     }
 
     /// Idle and always-down score 0; always-up crosses but loses time to hits (fewer crossings

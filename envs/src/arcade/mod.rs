@@ -2,7 +2,8 @@
 //! game. Each steps one Atari frame per `step` — as ALE's `NoFrameskip` ids do — so that frame
 //! skipping, max-pooling, grey-scale, resizing and stacking stay wrappers
 //! ([`crate::wrappers`]), as in Gymnasium's `AtariPreprocessing`. Their rules and how they differ from
-//! the Atari originals are in docs/games/.
+//! the Atari originals are in docs/games/. A game implements [`Game`] (its rules: restart,
+//! frame, draw); [`Arcade`] runs any of them as an [`Env`].
 //!
 //! - [`pong`]: `PongNative-v0` (alias `pong`);
 //! - [`bank_heist`]: `BankHeistNative-v0` (alias `bankheist`);
@@ -17,6 +18,125 @@ pub use bank_heist::BankHeist;
 pub use freeway::Freeway;
 pub use pong::Pong;
 pub use road_runner::RoadRunner;
+
+use crate::core::{Action, Env, Info, Obs, Step};
+use crate::error::{EnvError, Result};
+use crate::kwargs::KwReader;
+use crate::spaces::{Discrete, Space};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+/// One arcade game's rules, which [`Arcade`] runs as an [`Env`] (reset and step bookkeeping,
+/// spaces, action checks and the frame are the same for every game).
+pub trait Game: Send + Sized {
+    const ID: &'static str;
+    /// The size of the game's minimal action set (`Discrete(ACTIONS)`).
+    const ACTIONS: usize;
+    /// The game with its keywords (`make_with`).
+    fn from_kwargs(kw: &mut KwReader) -> Result<Self>;
+    /// A new game, drawing what is random from `rng` (seeded by the reset).
+    fn restart(&mut self, rng: &mut StdRng);
+    /// One Atari frame under action `a` (< ACTIONS): (reward, game over).
+    fn frame(&mut self, a: usize, rng: &mut StdRng) -> (f64, bool);
+    /// Draws the current frame.
+    fn draw(&self, canvas: &mut Canvas);
+    fn info(&self) -> Info;
+}
+
+/// A [`Game`] as an environment: one frame per step, 210 × 160 RGB observations.
+pub struct Arcade<G> {
+    game: G,
+    canvas: Canvas,
+    rng: StdRng,
+    obs_space: Space,
+    act_space: Space,
+    /// None before the first reset; Some(true) after the game ended.
+    needs_reset: Option<bool>,
+}
+
+impl<G: Game> Arcade<G> {
+    pub fn from_kwargs(kw: &mut KwReader) -> Result<Self> {
+        Ok(Self {
+            game: G::from_kwargs(kw)?,
+            canvas: Canvas::default(),
+            rng: StdRng::seed_from_u64(0),
+            obs_space: frame_space(),
+            act_space: Space::Discrete(Discrete { n: G::ACTIONS }),
+            needs_reset: None,
+        })
+    }
+    /// The game's state.
+    pub fn game(&self) -> &G {
+        &self.game
+    }
+    fn observe(&mut self) -> Obs {
+        self.game.draw(&mut self.canvas);
+        Obs::Image(self.canvas.image())
+    }
+}
+
+impl<G: Game> Env for Arcade<G> {
+    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
+        if let Some(s) = seed {
+            self.rng = StdRng::seed_from_u64(s);
+        }
+        self.game.restart(&mut self.rng);
+        self.needs_reset = Some(false);
+        Ok((self.observe(), self.game.info()))
+    }
+    fn step(&mut self, action: &Action) -> Result<Step> {
+        match self.needs_reset {
+            None => return Err(EnvError::StepBeforeReset),
+            Some(true) => return Err(EnvError::StepAfterDone),
+            Some(false) => {}
+        }
+        action.validate(&self.act_space)?;
+        let Action::Discrete(a) = *action else {
+            unreachable!("validated as discrete")
+        };
+        let (reward, terminated) = self.game.frame(a, &mut self.rng);
+        self.needs_reset = Some(terminated);
+        Ok(Step {
+            obs: self.observe(),
+            reward,
+            terminated,
+            truncated: false,
+            info: self.game.info(),
+        })
+    }
+    fn observation_space(&self) -> &Space {
+        &self.obs_space
+    }
+    fn action_space(&self) -> &Space {
+        &self.act_space
+    }
+    fn id(&self) -> &str {
+        G::ID
+    }
+}
+
+/// Plays `G` from `seed` with `policy` until the game ends or `cap` frames; returns (return,
+/// frames, the final game) — the games' tests.
+#[cfg(test)]
+pub(crate) fn play<G: Game>(
+    seed: u64,
+    cap: usize,
+    policy: &mut dyn FnMut(&G) -> usize,
+) -> (f64, usize, Arcade<G>) {
+    let kw = crate::kwargs::Kwargs::new();
+    let mut env = Arcade::<G>::from_kwargs(&mut KwReader::new(G::ID, &kw)).unwrap();
+    env.reset(Some(seed)).unwrap();
+    let (mut ret, mut frames) = (0.0, 0);
+    loop {
+        let a = policy(env.game());
+        let s = env.step(&Action::Discrete(a)).unwrap();
+        ret += s.reward;
+        frames += 1;
+        if s.terminated || frames == cap {
+            return (ret, frames, env);
+        }
+    }
+}
 
 /// The ALE screen: rows, columns, channels.
 pub const HEIGHT: usize = 210;
@@ -72,6 +192,10 @@ impl Canvas {
                 }
             }
         }
+    }
+    /// Copies another canvas (a game's static background).
+    pub fn copy_from(&mut self, other: &Canvas) {
+        self.data.copy_from_slice(&other.data);
     }
     /// The frame as an observation image.
     pub fn image(&self) -> crate::Image {

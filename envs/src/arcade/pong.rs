@@ -10,13 +10,12 @@
 //! serves by itself. Screen layout as the ALE's: scores in rows 0–23, walls in rows 24–33 and
 //! 194–209, paddles 4 × 16 px in columns 16–19 and 140–143, a 2 × 4 px ball. Deterministic for a
 //! seed (the serve angles are drawn from it).
-use super::{Canvas, frame_space};
-use crate::core::{Action, Env, Info, Obs, Step};
+use super::{Canvas, Game};
+use crate::core::Info;
 use crate::error::{EnvError, Result};
 use crate::kwargs::KwReader;
-use crate::spaces::{Discrete, Space};
+use rand::Rng;
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
 
 const BACKGROUND: [u8; 3] = [144, 72, 17];
 const WALL: [u8; 3] = [236, 236, 236];
@@ -95,27 +94,19 @@ struct State {
 pub struct Pong {
     cfg: PongConfig,
     state: State,
-    canvas: Canvas,
-    /// The court without scores, paddles and ball (copied into `canvas` every frame).
+    /// The court without scores, paddles and ball (the background of every frame).
     court: Canvas,
-    rng: StdRng,
-    obs_space: Space,
-    act_space: Space,
-    /// None before the first reset; Some(true) after the game ended.
-    needs_reset: Option<bool>,
 }
 
 impl Pong {
-    pub const ID: &'static str = "PongNative-v0";
     /// ALE Pong's minimal action set.
-    pub const ACTIONS: [&'static str; 6] =
+    pub const ACTION_NAMES: [&'static str; 6] =
         ["NOOP", "FIRE", "RIGHT", "LEFT", "RIGHTFIRE", "LEFTFIRE"];
 
-    pub fn from_kwargs(kw: &mut KwReader) -> Result<Self> {
+    fn new(kw: &mut KwReader) -> Result<Self> {
         Ok(Self {
             cfg: PongConfig::from_kwargs(kw)?,
             state: State::default(),
-            canvas: Canvas::default(),
             court: {
                 let mut c = Canvas::default();
                 c.clear(BACKGROUND);
@@ -123,10 +114,6 @@ impl Pong {
                 c.rect(0, 194, 160, 16, WALL);
                 c
             },
-            rng: StdRng::seed_from_u64(0),
-            obs_space: frame_space(),
-            act_space: Space::Discrete(Discrete { n: 6 }),
-            needs_reset: None,
         })
     }
 
@@ -136,11 +123,11 @@ impl Pong {
     }
 
     /// Puts the ball in the middle, heading for `serve_to` at a random slope.
-    fn serve(&mut self) {
+    fn serve(&mut self, rng: &mut StdRng) {
         let s = &mut self.state;
-        s.ball = [79.0, self.rng.random_range(TOP + 40.0..BOTTOM - 40.0)];
-        let slope = self.rng.random_range(0.25..0.75) * self.cfg.max_vy;
-        let down = self.rng.random_bool(0.5);
+        s.ball = [79.0, rng.random_range(TOP + 40.0..BOTTOM - 40.0)];
+        let slope = rng.random_range(0.25..0.75) * self.cfg.max_vy;
+        let down = rng.random_bool(0.5);
         s.vel = [
             s.serve_to * self.cfg.ball_speed,
             if down { slope } else { -slope },
@@ -229,10 +216,9 @@ impl Pong {
         reward
     }
 
-    fn render(&mut self) -> Obs {
-        let c = &mut self.canvas;
+    fn paint(&self, c: &mut Canvas) {
         let s = &self.state;
-        c.data.copy_from_slice(&self.court.data);
+        c.copy_from(&self.court);
         c.number(s.score[0], 32, 1, 4, CPU);
         c.number(s.score[1], 112, 1, 4, AGENT);
         let r = |v: f64| v.round() as i64;
@@ -241,10 +227,9 @@ impl Pong {
         if s.serve_in == 0 {
             c.rect(r(s.ball[0]), r(s.ball[1]), 2, 4, BALL);
         }
-        Obs::Image(c.image())
     }
 
-    fn info(&self) -> Info {
+    fn scores(&self) -> Info {
         let mut info = Info::default();
         info.insert("score_cpu", self.state.score[0] as f64);
         info.insert("score_agent", self.state.score[1] as f64);
@@ -252,11 +237,14 @@ impl Pong {
     }
 }
 
-impl Env for Pong {
-    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
-        if let Some(s) = seed {
-            self.rng = StdRng::seed_from_u64(s);
-        }
+impl Game for Pong {
+    const ID: &'static str = "PongNative-v0";
+    const ACTIONS: usize = 6;
+
+    fn from_kwargs(kw: &mut KwReader) -> Result<Self> {
+        Pong::new(kw)
+    }
+    fn restart(&mut self, _rng: &mut StdRng) {
         let mid = (TOP + BOTTOM - PADDLE_H) / 2.0;
         self.state = State {
             agent_y: mid,
@@ -265,81 +253,42 @@ impl Env for Pong {
             serve_to: 1.0,
             ..State::default()
         };
-        self.needs_reset = Some(false);
-        Ok((self.render(), self.info()))
     }
-
-    fn step(&mut self, action: &Action) -> Result<Step> {
-        match self.needs_reset {
-            None => return Err(EnvError::StepBeforeReset),
-            Some(true) => return Err(EnvError::StepAfterDone),
-            Some(false) => {}
-        }
-        action.validate(&self.act_space)?;
-        let Action::Discrete(a) = *action else {
-            unreachable!("validated as discrete")
-        };
+    fn frame(&mut self, a: usize, rng: &mut StdRng) -> (f64, bool) {
         self.move_agent(a);
         self.move_cpu();
         let reward = if self.state.serve_in > 0 {
             self.state.serve_in -= 1;
             if self.state.serve_in == 0 {
-                self.serve();
+                self.serve(rng);
             }
             0.0
         } else {
             self.move_ball()
         };
-        let terminated = self.state.score.iter().any(|&p| p >= WIN);
-        self.needs_reset = Some(terminated);
-        Ok(Step {
-            obs: self.render(),
-            reward,
-            terminated,
-            truncated: false,
-            info: self.info(),
-        })
+        (reward, self.state.score.iter().any(|&p| p >= WIN))
     }
-
-    fn observation_space(&self) -> &Space {
-        &self.obs_space
+    fn draw(&self, canvas: &mut Canvas) {
+        self.paint(canvas);
     }
-    fn action_space(&self) -> &Space {
-        &self.act_space
-    }
-    fn id(&self) -> &str {
-        Self::ID
+    fn info(&self) -> Info {
+        self.scores()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::{Action, Env};
     use crate::kwargs::Kwargs;
 
-    fn pong() -> Pong {
-        let kw = Kwargs::new();
-        Pong::from_kwargs(&mut KwReader::new(Pong::ID, &kw)).unwrap()
-    }
-
-    /// Plays a game with `policy` to its end or `cap` frames; returns (return, frames, score).
     fn play(
         seed: u64,
         cap: usize,
         policy: &mut dyn FnMut(&Pong) -> usize,
     ) -> (f64, usize, (u32, u32)) {
-        let mut env = pong();
-        env.reset(Some(seed)).unwrap();
-        let (mut ret, mut frames) = (0.0, 0);
-        loop {
-            let a = policy(&env);
-            let s = env.step(&Action::Discrete(a)).unwrap();
-            ret += s.reward;
-            frames += 1;
-            if s.terminated || frames == cap {
-                return (ret, frames, env.score());
-            }
-        }
+        let (r, f, env) = super::super::play::<Pong>(seed, cap, policy);
+        (r, f, env.game().score())
     }
 
     /// A paddle that does nothing loses 0–21; one that follows the ball's centre wins points
@@ -372,7 +321,9 @@ mod tests {
 
     #[test]
     fn frames_have_the_ale_layout() {
-        let mut env = pong();
+        let kw = Kwargs::new();
+        let mut env =
+            super::super::Arcade::<Pong>::from_kwargs(&mut KwReader::new(Pong::ID, &kw)).unwrap();
         let (obs, _) = env.reset(Some(1)).unwrap();
         let img = obs.as_image().unwrap();
         assert_eq!((img.height, img.width, img.channels), (210, 160, 3));

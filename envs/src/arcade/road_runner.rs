@@ -8,13 +8,12 @@
 //! scrolls the road: seeds and trucks move right, so progress means running left. Three lives;
 //! the game ends when they are gone. Actions are the ALE's 18 (NOOP, FIRE, the eight directions and
 //! each with FIRE); FIRE does nothing here. Seeds and trucks appear from the reset's seed.
-use super::{Canvas, WIDTH, frame_space};
-use crate::core::{Action, Env, Info, Obs, Step};
+use super::{Canvas, Game, WIDTH};
+use crate::core::Info;
 use crate::error::{EnvError, Result};
 use crate::kwargs::KwReader;
-use crate::spaces::{Discrete, Space};
+use rand::Rng;
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
 
 const SKY: [u8; 3] = [84, 92, 214];
 const DESERT: [u8; 3] = [210, 164, 74];
@@ -73,17 +72,10 @@ pub struct RoadRunner {
     lives: u32,
     score: u32,
     respawn_in: u32,
-    canvas: Canvas,
-    rng: StdRng,
-    obs_space: Space,
-    act_space: Space,
-    needs_reset: Option<bool>,
 }
 
 impl RoadRunner {
-    pub const ID: &'static str = "RoadRunnerNative-v0";
-
-    pub fn from_kwargs(kw: &mut KwReader) -> Result<Self> {
+    fn new(kw: &mut KwReader) -> Result<Self> {
         let coyote_speed = kw.f64("coyote_speed", 1.25)?;
         if !(coyote_speed.is_finite() && coyote_speed > 0.0) {
             return Err(EnvError::Invalid(format!(
@@ -99,11 +91,6 @@ impl RoadRunner {
             lives: LIVES,
             score: 0,
             respawn_in: 0,
-            canvas: Canvas::default(),
-            rng: StdRng::seed_from_u64(0),
-            obs_space: frame_space(),
-            act_space: Space::Discrete(Discrete { n: 18 }),
-            needs_reset: None,
         })
     }
 
@@ -119,8 +106,8 @@ impl RoadRunner {
         self.trucks.clear();
     }
 
-    fn road_y(&mut self, h: f64) -> f64 {
-        self.rng.random_range(ROAD_TOP..ROAD_BOTTOM - h)
+    fn road_y(rng: &mut StdRng, h: f64) -> f64 {
+        rng.random_range(ROAD_TOP..ROAD_BOTTOM - h)
     }
 
     /// Moves the Road Runner (or scrolls the road by its leftward speed); returns the scroll.
@@ -139,7 +126,7 @@ impl RoadRunner {
     }
 
     /// Seeds and trucks move with the scroll; new ones come in from the left.
-    fn scroll(&mut self, by: f64) {
+    fn scroll(&mut self, by: f64, rng: &mut StdRng) {
         for s in &mut self.seeds {
             s[0] += by;
         }
@@ -149,12 +136,12 @@ impl RoadRunner {
         self.coyote[0] += by;
         self.seeds.retain(|s| s[0] < WIDTH as f64);
         self.trucks.retain(|t| t[0] < WIDTH as f64);
-        if self.seeds.len() < 3 && self.rng.random_bool(0.02) {
-            let y = self.road_y(SEED_SIZE[1]);
+        if self.seeds.len() < 3 && rng.random_bool(0.02) {
+            let y = Self::road_y(rng, SEED_SIZE[1]);
             self.seeds.push([-SEED_SIZE[0], y]);
         }
-        if self.trucks.is_empty() && self.rng.random_bool(0.004) {
-            let y = self.road_y(TRUCK_SIZE[1]);
+        if self.trucks.is_empty() && rng.random_bool(0.004) {
+            let y = Self::road_y(rng, TRUCK_SIZE[1]);
             self.trucks.push([-TRUCK_SIZE[0], y]);
         }
     }
@@ -187,8 +174,7 @@ impl RoadRunner {
         (reward, hit)
     }
 
-    fn render(&mut self) -> Obs {
-        let c = &mut self.canvas;
+    fn paint(&self, c: &mut Canvas) {
         c.clear(SKY);
         c.rect(0, 60, 160, 50, DESERT);
         c.rect(
@@ -216,10 +202,9 @@ impl RoadRunner {
         if self.respawn_in == 0 || self.respawn_in % 8 < 4 {
             draw(self.runner, BIRD, RUNNER);
         }
-        Obs::Image(c.image())
     }
 
-    fn info(&self) -> Info {
+    fn status(&self) -> Info {
         let mut info = Info::default();
         info.insert("lives", self.lives as f64);
         info.insert("score", self.score as f64);
@@ -227,84 +212,50 @@ impl RoadRunner {
     }
 }
 
-impl Env for RoadRunner {
-    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
-        if let Some(s) = seed {
-            self.rng = StdRng::seed_from_u64(s);
-        }
+impl Game for RoadRunner {
+    const ID: &'static str = "RoadRunnerNative-v0";
+    const ACTIONS: usize = 18;
+
+    fn from_kwargs(kw: &mut KwReader) -> Result<Self> {
+        RoadRunner::new(kw)
+    }
+    fn restart(&mut self, _rng: &mut StdRng) {
         (self.lives, self.score, self.respawn_in) = (LIVES, 0, 0);
         self.seeds.clear();
         self.place();
-        self.needs_reset = Some(false);
-        Ok((self.render(), self.info()))
     }
-
-    fn step(&mut self, action: &Action) -> Result<Step> {
-        match self.needs_reset {
-            None => return Err(EnvError::StepBeforeReset),
-            Some(true) => return Err(EnvError::StepAfterDone),
-            Some(false) => {}
-        }
-        action.validate(&self.act_space)?;
-        let Action::Discrete(a) = *action else {
-            unreachable!("validated as discrete")
-        };
-        let mut reward = 0.0;
+    fn frame(&mut self, a: usize, rng: &mut StdRng) -> (f64, bool) {
         if self.respawn_in > 0 {
             self.respawn_in -= 1;
-        } else {
-            let by = self.run(a);
-            self.scroll(by);
-            self.chase();
-            let (r, hit) = self.collide();
-            reward = r;
-            self.score += r as u32;
-            if hit {
-                self.lives -= 1;
-                self.respawn_in = RESPAWN;
-                self.place();
-            }
+            return (0.0, false);
         }
-        let terminated = self.lives == 0;
-        self.needs_reset = Some(terminated);
-        Ok(Step {
-            obs: self.render(),
-            reward,
-            terminated,
-            truncated: false,
-            info: self.info(),
-        })
+        let by = self.run(a);
+        self.scroll(by, rng);
+        self.chase();
+        let (reward, hit) = self.collide();
+        self.score += reward as u32;
+        if hit {
+            self.lives -= 1;
+            self.respawn_in = RESPAWN;
+            self.place();
+        }
+        (reward, self.lives == 0)
     }
-
-    fn observation_space(&self) -> &Space {
-        &self.obs_space
+    fn draw(&self, canvas: &mut Canvas) {
+        self.paint(canvas);
     }
-    fn action_space(&self) -> &Space {
-        &self.act_space
-    }
-    fn id(&self) -> &str {
-        Self::ID
+    fn info(&self) -> Info {
+        self.status()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kwargs::Kwargs;
 
     fn game(seed: u64, policy: &mut dyn FnMut(&RoadRunner) -> usize) -> (f64, usize) {
-        let kw = Kwargs::new();
-        let mut env = RoadRunner::from_kwargs(&mut KwReader::new(RoadRunner::ID, &kw)).unwrap();
-        env.reset(Some(seed)).unwrap();
-        let (mut ret, mut frames) = (0.0, 0);
-        loop {
-            let s = env.step(&Action::Discrete(policy(&env))).unwrap();
-            ret += s.reward;
-            frames += 1;
-            if s.terminated || frames == 30_000 {
-                return (ret, frames);
-            }
-        }
+        let (ret, frames, _) = super::super::play::<RoadRunner>(seed, 30_000, policy);
+        (ret, frames)
     }
 
     /// Standing still, the Coyote takes the three lives quickly for no points; running left and
