@@ -252,6 +252,7 @@ fn env_render_writes_pong_frames_raw_and_evolved() {
         assert_eq!(
             names,
             [
+                "animation.gif",
                 "frame-00000.png",
                 "frame-00030.png",
                 "frame-00060.png",
@@ -260,6 +261,8 @@ fn env_render_writes_pong_frames_raw_and_evolved() {
         );
         let png = std::fs::read(out.join("strip.png")).unwrap();
         assert_eq!(&png[1..4], b"PNG");
+        let gif = std::fs::read(out.join("animation.gif")).unwrap();
+        assert_eq!(&gif[..6], b"GIF89a");
     }
     let raw = std::fs::read(dir.join("raw/frame-00030.png")).unwrap();
     let evolved = std::fs::read(dir.join("stage2/frame-00030.png")).unwrap();

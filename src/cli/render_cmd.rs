@@ -1,7 +1,8 @@
 //! `serl-bench env render --env pong --frames N --out DIR [--schedule S --stage K] [--seed K]`:
 //! plays N frames with seeded random actions and writes each `--every`-th frame as a PNG — the raw
 //! frame, or with `--schedule` the frame as the agent sees it at stage K — plus `strip.png`, up to
-//! eight of them side by side, so that a person can see the game and what an evolution does to it.
+//! eight of them side by side, and `animation.gif` of all of them at their Atari timing, so that
+//! a person can see the game and what an evolution does to it.
 use super::env_cmd::{EnvArgs, staged};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -71,8 +72,14 @@ pub fn run(a: &RenderArgs) -> Result<()> {
     }
     let strip = side_by_side(&kept[..kept.len().min(8)]);
     write(&a.out.join("strip.png"), &strip)?;
+    // GIF delays are in hundredths of a second; the games run at 60 frames per second.
+    gif(
+        &a.out.join("animation.gif"),
+        &kept,
+        (a.every * 100 / 60).max(1) as u16,
+    )?;
     println!(
-        "{} frames and strip.png ({}×{}) in {}",
+        "{} frames, strip.png ({}×{}) and animation.gif in {}",
         kept.len(),
         strip.width,
         strip.height,
@@ -100,12 +107,33 @@ fn side_by_side(imgs: &[Image]) -> Image {
     }
 }
 
-/// An RGB or grey image as a PNG.
-fn write(path: &Path, img: &Image) -> Result<()> {
-    let rgb: Vec<u8> = match img.channels {
+/// The frames as an animated GIF (each frame's own palette), `delay` hundredths of a second apart.
+fn gif(path: &Path, frames: &[Image], delay: u16) -> Result<()> {
+    let (w, h) = (frames[0].width as u16, frames[0].height as u16);
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), w, h, &[])
+        .with_context(|| format!("writing {}", path.display()))?;
+    enc.set_repeat(gif::Repeat::Infinite)?;
+    for img in frames {
+        let mut f = gif::Frame::from_rgb_speed(w, h, &rgb(img)?, 10);
+        f.delay = delay;
+        enc.write_frame(&f)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The pixels as RGB (grey repeated three times).
+fn rgb(img: &Image) -> Result<Vec<u8>> {
+    Ok(match img.channels {
         3 => img.data.clone(),
         1 => img.data.iter().flat_map(|&v| [v, v, v]).collect(),
         c => bail!("cannot draw a {c}-channel image"),
-    };
-    crate::plot::write_png(path, (img.width as u32, img.height as u32), &rgb)
+    })
+}
+
+/// An RGB or grey image as a PNG.
+fn write(path: &Path, img: &Image) -> Result<()> {
+    crate::plot::write_png(path, (img.width as u32, img.height as u32), &rgb(img)?)
 }
