@@ -83,6 +83,8 @@ pub struct BankHeist {
     score: u32,
     frame: u32,
     respawn_in: u32,
+    /// The current city's walls and streets (drawn once per city).
+    streets: Canvas,
 }
 
 impl BankHeist {
@@ -101,6 +103,7 @@ impl BankHeist {
             score: 0,
             frame: 0,
             respawn_in: 0,
+            streets: Canvas::default(),
         }
     }
 
@@ -123,6 +126,15 @@ impl BankHeist {
                     for r in block * 4..=block * 4 + 4 {
                         self.open[r][c] = true;
                     }
+                }
+            }
+        }
+        self.streets.clear(WALL);
+        for (r, row) in self.open.iter().enumerate() {
+            for (col, open) in row.iter().enumerate() {
+                if *open {
+                    let y = TOP + r as i64 * CELL;
+                    self.streets.rect(col as i64 * CELL, y, CELL, CELL, STREET);
                 }
             }
         }
@@ -250,14 +262,7 @@ impl BankHeist {
     }
 
     fn paint(&self, c: &mut Canvas) {
-        c.clear(WALL);
-        for (r, row) in self.open.iter().enumerate() {
-            for (col, open) in row.iter().enumerate() {
-                if *open {
-                    c.rect(col as i64 * CELL, TOP + r as i64 * CELL, CELL, CELL, STREET);
-                }
-            }
-        }
+        c.copy_from(&self.streets);
         let at = |cell: Cell| (cell.0 as i64 * CELL + 1, TOP + cell.1 as i64 * CELL + 1);
         for b in &self.banks {
             let (x, y) = at(*b);

@@ -159,8 +159,12 @@ impl Default for Canvas {
 impl Canvas {
     /// Fills the whole frame with `rgb`.
     pub fn clear(&mut self, rgb: [u8; 3]) {
-        for px in self.data.chunks_exact_mut(3) {
-            px.copy_from_slice(&rgb);
+        self.data[..3].copy_from_slice(&rgb);
+        let mut filled = 3;
+        while filled < self.data.len() {
+            let n = filled.min(self.data.len() - filled);
+            self.data.copy_within(..n, filled);
+            filled += n;
         }
     }
     /// Fills rows `y..y+h`, columns `x..x+w` (clipped to the screen) with `rgb`.

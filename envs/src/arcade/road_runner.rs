@@ -72,6 +72,8 @@ pub struct RoadRunner {
     lives: u32,
     score: u32,
     respawn_in: u32,
+    /// Sky, desert and road: the background of every frame.
+    backdrop: Canvas,
 }
 
 impl RoadRunner {
@@ -91,6 +93,20 @@ impl RoadRunner {
             lives: LIVES,
             score: 0,
             respawn_in: 0,
+            backdrop: {
+                let mut c = Canvas::default();
+                c.clear(SKY);
+                c.rect(0, 60, 160, 50, DESERT);
+                c.rect(
+                    0,
+                    ROAD_TOP as i64,
+                    160,
+                    (ROAD_BOTTOM - ROAD_TOP) as i64,
+                    ROAD,
+                );
+                c.rect(0, ROAD_BOTTOM as i64, 160, 30, DESERT);
+                c
+            },
         })
     }
 
@@ -175,16 +191,7 @@ impl RoadRunner {
     }
 
     fn paint(&self, c: &mut Canvas) {
-        c.clear(SKY);
-        c.rect(0, 60, 160, 50, DESERT);
-        c.rect(
-            0,
-            ROAD_TOP as i64,
-            160,
-            (ROAD_BOTTOM - ROAD_TOP) as i64,
-            ROAD,
-        );
-        c.rect(0, ROAD_BOTTOM as i64, 160, 30, DESERT);
+        c.copy_from(&self.backdrop);
         c.number(self.score, 50, 8, 3, TEXT);
         for k in 0..self.lives as i64 {
             c.rect(8 + 8 * k, 190, 4, 8, RUNNER);
