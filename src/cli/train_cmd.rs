@@ -39,6 +39,10 @@ pub struct TrainArgs {
     /// DQN: frames stacked into one observation.
     #[arg(long, default_value_t = 4)]
     pub stack: usize,
+    /// DQN: `radial` takes RADIAL-DQN's observation and actions (one 84×84 frame, no stack; the
+    /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack.
+    #[arg(long)]
+    pub dqn_preset: Option<String>,
     /// Iterations (rollouts of 2,048 steps) between training checkpoints in `OUT/checkpoint/`;
     /// a run started again with the same `--out` resumes from the last one bit-exactly.
     #[arg(long, default_value_t = 10)]

@@ -1,26 +1,53 @@
 //! `serl-bench train --algo dqn --env pong`: DQN ([`serl_algos::backbones::dqn`]) on an arcade game
 //! behind the ALE stack spelled out here — `AtariPreprocessing` (no-op reset, frame skip 4 with
 //! max-pooling, grey, resize to `--screen`²), `FrameStackObservation` (`--stack` frames), rewards
-//! clipped to ±1 for learning — with a progress bar, `metrics.csv` (a row per episode and per
+//! clipped to ±1 for learning; `--dqn-preset radial` is RADIAL-DQN's pipeline (one 84×84 frame,
+//! restricted actions; its 168×168 crop is left out) — with a progress bar, `metrics.csv` (a row per episode and per
 //! 1,000 steps), the Q-network in `policy/` and `summary.json` with the greedy policy's unclipped
 //! returns.
 use super::train_cmd::TrainArgs;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use serl_algos::backbones::dqn::{self, DqnConfig, DqnPolicy};
-use serl_envs::wrappers::{AtariConfig, AtariPreprocessing, ClipReward, FrameStackObservation};
+use serl_envs::wrappers::{
+    AtariConfig, AtariPreprocessing, ClipReward, FrameStackObservation, RestrictActions,
+};
 use serl_envs::{Action, Env, make_with, parse_kwargs};
 use std::io::Write;
 use std::time::Instant;
 
+/// The frame side, frames stacked and actions kept (None: all) of `--dqn-preset`.
+fn pipeline(a: &TrainArgs, id: &str) -> Result<(usize, usize, Option<usize>)> {
+    match a.dqn_preset.as_deref() {
+        None => Ok((a.screen, a.stack, None)),
+        Some("radial") => Ok((84, 1, radial_actions(id))),
+        Some(p) => bail!("unknown --dqn-preset `{p}`; known: radial"),
+    }
+}
+
+/// RADIAL-DQN's restricted action sets (its public code): the first 4 of Pong's, the first 6 of
+/// Bank Heist's and Road Runner's; Freeway keeps its 3.
+fn radial_actions(id: &str) -> Option<usize> {
+    match id {
+        "PongNative-v0" => Some(4),
+        "BankHeistNative-v0" | "RoadRunnerNative-v0" => Some(6),
+        _ => None,
+    }
+}
+
 /// The observation pipeline of the arcade games for DQN.
 fn stack(a: &TrainArgs, clip: bool) -> Result<Box<dyn Env>> {
     let env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
+    let (screen, frames, actions) = pipeline(a, env.id())?;
+    let env: Box<dyn Env> = match actions {
+        Some(n) => Box::new(RestrictActions::new(env, n)?),
+        None => env,
+    };
     let cfg = AtariConfig {
-        screen_size: a.screen,
+        screen_size: screen,
         ..AtariConfig::default()
     };
-    let env = FrameStackObservation::new(AtariPreprocessing::new(env, cfg)?, a.stack)?;
+    let env = FrameStackObservation::new(AtariPreprocessing::new(env, cfg)?, frames)?;
     Ok(if clip {
         Box::new(ClipReward::new(env, -1.0, 1.0)?)
     } else {
@@ -59,7 +86,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let config = serde_json::json!({"algo": "dqn", "env": env.id(), "env_kwargs": a.env.set,
-        "screen": a.screen, "stack": a.stack, "dqn": cfg});
+        "screen": a.screen, "stack": a.stack, "dqn_preset": a.dqn_preset, "dqn": cfg});
     std::fs::write(
         a.out.join("config.json"),
         serde_json::to_string_pretty(&config)?,

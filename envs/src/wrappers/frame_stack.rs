@@ -126,6 +126,14 @@ mod tests {
             last = now;
         }
         assert!(StickyAction::new(crate::make("pong").unwrap(), 1.0).is_err());
+        // RADIAL-DQN's restricted set: the first 4 of Pong's 6 actions.
+        let mut four =
+            crate::wrappers::RestrictActions::new(crate::make("pong").unwrap(), 4).unwrap();
+        assert_eq!(four.action_space().flat_dim(), 1);
+        four.reset(Some(0)).unwrap();
+        assert!(four.step(&Action::Discrete(3)).is_ok());
+        assert!(four.step(&Action::Discrete(4)).is_err());
+        assert!(crate::wrappers::RestrictActions::new(crate::make("pong").unwrap(), 7).is_err());
         assert!(FrameStackObservation::new(crate::make("hopper").unwrap(), 4).is_err());
     }
 }

@@ -8,7 +8,7 @@
 //! - [`stateful_reward`] — `NormalizeReward`;
 //! - [`transform_reward`] — `ClipReward`;
 //! - [`transform_observation`] — `TransformObservation` (any function of the observation);
-//! - [`transform_action`] — `ClipAction`.
+//! - [`transform_action`] — `ClipAction`, `RestrictActions`.
 //!
 //! Each wrapper is an [`Env`](crate::Env) that forwards what it does not change (sensor panel,
 //! physics state) to the env inside.
@@ -28,7 +28,7 @@ pub use frame_stack::FrameStackObservation;
 pub use stateful_action::StickyAction;
 pub use stateful_observation::{NormalizeObservation, RunningMeanStd};
 pub use stateful_reward::NormalizeReward;
-pub use transform_action::ClipAction;
+pub use transform_action::{ClipAction, RestrictActions};
 pub use transform_observation::TransformObservation;
 pub use transform_reward::ClipReward;
 

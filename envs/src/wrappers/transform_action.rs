@@ -45,3 +45,42 @@ impl<E: Env> Env for ClipAction<E> {
     }
     forward_env!(spaces);
 }
+
+/// Keeps the first `n` actions of a discrete action space (RADIAL-DQN's restricted action sets:
+/// the first 4 of Pong's, the first 6 of Bank Heist's and Road Runner's); an action ≥ `n` is
+/// refused.
+pub struct RestrictActions<E> {
+    env: E,
+    space: Space,
+}
+
+impl<E: Env> RestrictActions<E> {
+    pub fn new(env: E, n: usize) -> Result<Self> {
+        match env.action_space() {
+            Space::Discrete(d) if (1..=d.n).contains(&n) => Ok(Self {
+                env,
+                space: Space::Discrete(crate::spaces::Discrete { n }),
+            }),
+            other => Err(crate::error::EnvError::Invalid(format!(
+                "RestrictActions keeps 1..=n of a discrete action space; asked for {n} of {other}"
+            ))),
+        }
+    }
+}
+
+impl<E: Env> Env for RestrictActions<E> {
+    fn reset(&mut self, seed: Option<u64>) -> Result<(Obs, Info)> {
+        self.env.reset(seed)
+    }
+    fn step(&mut self, action: &Action) -> Result<Step> {
+        action.validate(&self.space)?;
+        self.env.step(action)
+    }
+    fn observation_space(&self) -> &Space {
+        self.env.observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        &self.space
+    }
+    forward_env!();
+}
