@@ -260,40 +260,6 @@ impl BankHeist {
         lost |= self.police.contains(&self.car) || self.fuel <= 0.0;
         (reward, lost)
     }
-
-    fn paint(&self, c: &mut Canvas) {
-        c.copy_from(&self.streets);
-        let at = |cell: Cell| (cell.0 as i64 * CELL + 1, TOP + cell.1 as i64 * CELL + 1);
-        for b in &self.banks {
-            let (x, y) = at(*b);
-            c.rect(x, y, 6, 6, BANK);
-        }
-        for p in &self.police {
-            let (x, y) = at(*p);
-            c.rect(x, y, 6, 6, POLICE);
-        }
-        if let Some((d, _)) = self.dynamite {
-            let (x, y) = at(d);
-            c.rect(x + 2, y + 2, 2, 2, DYNAMITE);
-        }
-        if self.respawn_in == 0 || self.respawn_in % 8 < 4 {
-            let (x, y) = at(self.car);
-            c.rect(x, y, 6, 6, CAR);
-        }
-        c.number(self.score, 60, 10, 3, TEXT);
-        c.rect(8, 190, (self.fuel.max(0.0) * 60.0) as i64, 4, FUEL);
-        for k in 0..self.lives as i64 {
-            c.rect(100 + 10 * k, 190, 6, 4, CAR);
-        }
-    }
-
-    fn status(&self) -> Info {
-        let mut info = Info::default();
-        info.insert("lives", self.lives as f64);
-        info.insert("score", self.score as f64);
-        info.insert("fuel", self.fuel);
-        info
-    }
 }
 
 impl Game for BankHeist {
@@ -327,11 +293,37 @@ impl Game for BankHeist {
         self.frame += 1;
         (reward, self.lives == 0)
     }
-    fn draw(&self, canvas: &mut Canvas) {
-        self.paint(canvas);
+    fn draw(&self, c: &mut Canvas) {
+        c.copy_from(&self.streets);
+        let at = |cell: Cell| (cell.0 as i64 * CELL + 1, TOP + cell.1 as i64 * CELL + 1);
+        for b in &self.banks {
+            let (x, y) = at(*b);
+            c.rect(x, y, 6, 6, BANK);
+        }
+        for p in &self.police {
+            let (x, y) = at(*p);
+            c.rect(x, y, 6, 6, POLICE);
+        }
+        if let Some((d, _)) = self.dynamite {
+            let (x, y) = at(d);
+            c.rect(x + 2, y + 2, 2, 2, DYNAMITE);
+        }
+        if self.respawn_in == 0 || self.respawn_in % 8 < 4 {
+            let (x, y) = at(self.car);
+            c.rect(x, y, 6, 6, CAR);
+        }
+        c.number(self.score, 60, 10, 3, TEXT);
+        c.rect(8, 190, (self.fuel.max(0.0) * 60.0) as i64, 4, FUEL);
+        for k in 0..self.lives as i64 {
+            c.rect(100 + 10 * k, 190, 6, 4, CAR);
+        }
     }
     fn info(&self) -> Info {
-        self.status()
+        let mut info = Info::default();
+        info.insert("lives", self.lives as f64);
+        info.insert("score", self.score as f64);
+        info.insert("fuel", self.fuel);
+        info
     }
 }
 

@@ -115,32 +115,6 @@ impl Freeway {
             dx && y < self.chicken_y + CHICKEN_H && y + CAR_H > self.chicken_y
         })
     }
-
-    fn paint(&self, c: &mut Canvas) {
-        c.copy_from(&self.road);
-        c.number(self.score, 40, 2, 3, SCORE);
-        let r = |v: f64| v.round() as i64;
-        for (i, x) in self.cars.iter().enumerate() {
-            let y = r(Self::car_y(i));
-            c.rect(r(*x), y, CAR_W as i64, CAR_H as i64, CAR_COLOURS[i]);
-            // Wrap-around: the part beyond the right edge shows on the left.
-            c.rect(
-                r(*x) - WIDTH as i64,
-                y,
-                CAR_W as i64,
-                CAR_H as i64,
-                CAR_COLOURS[i],
-            );
-        }
-        c.rect(r(CHICKEN_X), r(self.chicken_y), 6, 8, CHICKEN);
-    }
-
-    fn status(&self) -> Info {
-        let mut info = Info::default();
-        info.insert("score", self.score as f64);
-        info.insert("frames_left", (GAME_FRAMES - self.frame) as f64);
-        info
-    }
 }
 
 /// Pavements, lanes, lane lines and the yellow median.
@@ -204,11 +178,29 @@ impl Game for Freeway {
         self.frame += 1;
         (reward, self.frame >= GAME_FRAMES)
     }
-    fn draw(&self, canvas: &mut Canvas) {
-        self.paint(canvas);
+    fn draw(&self, c: &mut Canvas) {
+        c.copy_from(&self.road);
+        c.number(self.score, 40, 2, 3, SCORE);
+        let r = |v: f64| v.round() as i64;
+        for (i, x) in self.cars.iter().enumerate() {
+            let y = r(Self::car_y(i));
+            c.rect(r(*x), y, CAR_W as i64, CAR_H as i64, CAR_COLOURS[i]);
+            // Wrap-around: the part beyond the right edge shows on the left.
+            c.rect(
+                r(*x) - WIDTH as i64,
+                y,
+                CAR_W as i64,
+                CAR_H as i64,
+                CAR_COLOURS[i],
+            );
+        }
+        c.rect(r(CHICKEN_X), r(self.chicken_y), 6, 8, CHICKEN);
     }
     fn info(&self) -> Info {
-        self.status()
+        let mut info = Info::default();
+        info.insert("score", self.score as f64);
+        info.insert("frames_left", (GAME_FRAMES - self.frame) as f64);
+        info
     }
 }
 

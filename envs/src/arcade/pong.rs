@@ -215,26 +215,6 @@ impl Pong {
         s.serve_to = if scorer == 1 { -1.0 } else { 1.0 };
         reward
     }
-
-    fn paint(&self, c: &mut Canvas) {
-        let s = &self.state;
-        c.copy_from(&self.court);
-        c.number(s.score[0], 32, 1, 4, CPU);
-        c.number(s.score[1], 112, 1, 4, AGENT);
-        let r = |v: f64| v.round() as i64;
-        c.rect(r(CPU_X), r(s.cpu_y), 4, 16, CPU);
-        c.rect(r(AGENT_X), r(s.agent_y), 4, 16, AGENT);
-        if s.serve_in == 0 {
-            c.rect(r(s.ball[0]), r(s.ball[1]), 2, 4, BALL);
-        }
-    }
-
-    fn scores(&self) -> Info {
-        let mut info = Info::default();
-        info.insert("score_cpu", self.state.score[0] as f64);
-        info.insert("score_agent", self.state.score[1] as f64);
-        info
-    }
 }
 
 impl Game for Pong {
@@ -268,11 +248,23 @@ impl Game for Pong {
         };
         (reward, self.state.score.iter().any(|&p| p >= WIN))
     }
-    fn draw(&self, canvas: &mut Canvas) {
-        self.paint(canvas);
+    fn draw(&self, c: &mut Canvas) {
+        let s = &self.state;
+        c.copy_from(&self.court);
+        c.number(s.score[0], 32, 1, 4, CPU);
+        c.number(s.score[1], 112, 1, 4, AGENT);
+        let r = |v: f64| v.round() as i64;
+        c.rect(r(CPU_X), r(s.cpu_y), 4, 16, CPU);
+        c.rect(r(AGENT_X), r(s.agent_y), 4, 16, AGENT);
+        if s.serve_in == 0 {
+            c.rect(r(s.ball[0]), r(s.ball[1]), 2, 4, BALL);
+        }
     }
     fn info(&self) -> Info {
-        self.scores()
+        let mut info = Info::default();
+        info.insert("score_cpu", self.state.score[0] as f64);
+        info.insert("score_agent", self.state.score[1] as f64);
+        info
     }
 }
 

@@ -189,34 +189,6 @@ impl RoadRunner {
             || overlap(r, BIRD, self.coyote, BIRD);
         (reward, hit)
     }
-
-    fn paint(&self, c: &mut Canvas) {
-        c.copy_from(&self.backdrop);
-        c.number(self.score, 50, 8, 3, TEXT);
-        for k in 0..self.lives as i64 {
-            c.rect(8 + 8 * k, 190, 4, 8, RUNNER);
-        }
-        let r = |v: f64| v.round() as i64;
-        let mut draw =
-            |p: [f64; 2], s: [f64; 2], rgb| c.rect(r(p[0]), r(p[1]), s[0] as i64, s[1] as i64, rgb);
-        for s in &self.seeds {
-            draw(*s, SEED_SIZE, SEED);
-        }
-        for t in &self.trucks {
-            draw(*t, TRUCK_SIZE, TRUCK);
-        }
-        draw(self.coyote, BIRD, COYOTE);
-        if self.respawn_in == 0 || self.respawn_in % 8 < 4 {
-            draw(self.runner, BIRD, RUNNER);
-        }
-    }
-
-    fn status(&self) -> Info {
-        let mut info = Info::default();
-        info.insert("lives", self.lives as f64);
-        info.insert("score", self.score as f64);
-        info
-    }
 }
 
 impl Game for RoadRunner {
@@ -248,11 +220,31 @@ impl Game for RoadRunner {
         }
         (reward, self.lives == 0)
     }
-    fn draw(&self, canvas: &mut Canvas) {
-        self.paint(canvas);
+    fn draw(&self, c: &mut Canvas) {
+        c.copy_from(&self.backdrop);
+        c.number(self.score, 50, 8, 3, TEXT);
+        for k in 0..self.lives as i64 {
+            c.rect(8 + 8 * k, 190, 4, 8, RUNNER);
+        }
+        let r = |v: f64| v.round() as i64;
+        let mut draw =
+            |p: [f64; 2], s: [f64; 2], rgb| c.rect(r(p[0]), r(p[1]), s[0] as i64, s[1] as i64, rgb);
+        for s in &self.seeds {
+            draw(*s, SEED_SIZE, SEED);
+        }
+        for t in &self.trucks {
+            draw(*t, TRUCK_SIZE, TRUCK);
+        }
+        draw(self.coyote, BIRD, COYOTE);
+        if self.respawn_in == 0 || self.respawn_in % 8 < 4 {
+            draw(self.runner, BIRD, RUNNER);
+        }
     }
     fn info(&self) -> Info {
-        self.status()
+        let mut info = Info::default();
+        info.insert("lives", self.lives as f64);
+        info.insert("score", self.score as f64);
+        info
     }
 }
 
