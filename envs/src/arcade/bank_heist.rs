@@ -186,11 +186,16 @@ impl BankHeist {
         false
     }
 
-    /// The first step of a shortest street path from `from` to the car (breadth-first search).
+    /// The first step of a shortest street path from `from` to the car.
     fn towards_car(&self, from: Cell) -> Cell {
+        self.step_towards(self.car, from)
+    }
+
+    /// The first step of a shortest street path from `from` to `to` (breadth-first search).
+    fn step_towards(&self, to: Cell, from: Cell) -> Cell {
         let mut prev = [[None; COLS]; ROWS];
-        let mut queue = VecDeque::from([self.car]);
-        prev[self.car.1][self.car.0] = Some(self.car);
+        let mut queue = VecDeque::from([to]);
+        prev[to.1][to.0] = Some(to);
         while let Some((c, r)) = queue.pop_front() {
             if (c, r) == from {
                 return prev[r][c].expect("visited");
@@ -350,9 +355,7 @@ mod tests {
             else {
                 return 0;
             };
-            let mut probe = BankHeist::new();
-            (probe.open, probe.car) = (e.open, bank);
-            let next = probe.towards_car(e.car);
+            let next = e.step_towards(bank, e.car);
             match (
                 next.0 as i64 - e.car.0 as i64,
                 next.1 as i64 - e.car.1 as i64,
