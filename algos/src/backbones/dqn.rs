@@ -122,11 +122,18 @@ fn argmax(v: &[f32]) -> usize {
     (0..v.len()).fold(0, |k, i| if v[i] > v[k] { i } else { k })
 }
 
+/// The bytes of an image observation.
+fn image_bytes(obs: &Obs) -> Result<&[u8]> {
+    obs.as_image()
+        .map(|i| i.data.as_slice())
+        .ok_or_else(|| AlgoError::Invalid("DQN needs image observations".into()))
+}
+
 fn scaled(obs: &Obs) -> Result<Vec<f32>> {
-    let img = obs
-        .as_image()
-        .ok_or_else(|| AlgoError::Invalid("DQN needs image observations".into()))?;
-    Ok(img.data.iter().map(|&v| v as f32 / 255.0).collect())
+    Ok(image_bytes(obs)?
+        .iter()
+        .map(|&v| v as f32 / 255.0)
+        .collect())
 }
 
 /// The replay buffer: observation t at slot t mod capacity, with its action, reward and end.
@@ -297,23 +304,25 @@ pub fn train(
     let explore = (cfg.eps_fraction * cfg.total_steps as f64).max(1.0);
     for step in 0..cfg.total_steps {
         let eps = cfg.eps_start + (cfg.eps_end - cfg.eps_start) * (step as f64 / explore).min(1.0);
-        let x = scaled(&obs)?;
         let action = if rng.random_bool(eps.clamp(0.0, 1.0)) {
             rng.random_range(0..a)
         } else {
-            argmax(&combine(&l.q.forward(&x, 1), a, cfg.dueling))
+            argmax(&combine(&l.q.forward(&scaled(&obs)?, 1), a, cfg.dueling))
         };
         let s = env.step(&Action::Discrete(action))?;
         ret += s.reward;
-        let bytes = |o: &Obs| o.as_image().map(|i| i.data.clone()).unwrap_or_default();
         let end = s.terminated || s.truncated;
-        let cur = bytes(&obs);
+        let last = if end {
+            Some(image_bytes(&s.obs)?.to_vec())
+        } else {
+            None
+        };
         rb.push(
-            &cur,
+            image_bytes(&obs)?,
             action,
             s.reward as f32,
             s.terminated,
-            end.then(|| bytes(&s.obs)),
+            last,
         );
         let mut row = None;
         obs = if end {

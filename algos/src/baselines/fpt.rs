@@ -144,18 +144,10 @@ impl FptPolicy {
 
     /// Reads a policy saved by [`save`](Self::save).
     pub fn load(dir: &Path) -> Result<FptPolicy> {
-        let v = super::read_meta(dir, META, FORMAT)?;
-        let bad = |m: String| super::meta_error(&dir.join(META), m);
-        let size = |k: &str| {
-            v[k].as_u64()
-                .map(|x| x as usize)
-                .ok_or_else(|| bad(format!("no {k}")))
-        };
-        let (d0, ad) = (size("pi0_obs_dim")?, size("act_dim")?);
-        let max_action = v["max_action"]
-            .as_f64()
-            .ok_or_else(|| bad("no max_action".into()))? as f32;
-        let cloned = match v["cloned_obs_dim"].as_u64() {
+        let m = super::read_meta(dir, META, FORMAT)?;
+        let (d0, ad) = (m.usize("pi0_obs_dim")?, m.usize("act_dim")?);
+        let max_action = m.f32("max_action")?;
+        let cloned = match m.v["cloned_obs_dim"].as_u64() {
             Some(d) => Some(Td3BcPolicy::load(&dir.join("cloned"), d as usize, ad)?),
             None => None,
         };

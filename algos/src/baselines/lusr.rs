@@ -254,28 +254,18 @@ impl LusrPolicy {
 
     /// Reads a policy saved by [`save`](Self::save).
     pub fn load(dir: &Path) -> Result<LusrPolicy> {
-        let v = super::read_meta(dir, META, FORMAT)?;
-        let bad = |m: String| super::meta_error(&dir.join(META), m);
-        let size = |k: &str| {
-            v[k].as_u64()
-                .map(|x| x as usize)
-                .ok_or_else(|| bad(format!("no {k}")))
-        };
-        let pi0 = PpoPolicy::load(&dir.join("pi0"), size("pi0_obs_dim")?, size("act_dim")?)?;
-        let max_action = v["max_action"]
-            .as_f64()
-            .ok_or_else(|| bad("no max_action".into()))? as f32;
-        if v["stage"] != true {
+        let m = super::read_meta(dir, META, FORMAT)?;
+        let pi0 = PpoPolicy::load(
+            &dir.join("pi0"),
+            m.usize("pi0_obs_dim")?,
+            m.usize("act_dim")?,
+        )?;
+        let max_action = m.f32("max_action")?;
+        if m.v["stage"] != true {
             return Ok(LusrPolicy::new(pi0, max_action));
         }
-        let f = |k: &str| {
-            serde_json::from_value::<Vec<f32>>(v[k].clone()).map_err(|e| bad(format!("{k}: {e}")))
-        };
-        let enc_sizes: Vec<usize> = serde_json::from_value(v["encoder"].clone())
-            .map_err(|e| bad(format!("encoder: {e}")))?;
-        let c = v["content_dim"]
-            .as_u64()
-            .ok_or_else(|| bad("no content_dim".into()))? as usize;
+        let enc_sizes: Vec<usize> = m.field("encoder")?;
+        let c = m.usize("content_dim")?;
         let encoder_config = MlpConfig::new(enc_sizes, Activation::Relu);
         let enc = load_mlp(
             &dir.join("encoder.mlp"),
@@ -283,9 +273,9 @@ impl LusrPolicy {
             &encoder_config,
             &device(),
         )?;
-        let (mean, std) = (f("mean")?, f("std")?);
+        let (mean, std): (Vec<f32>, Vec<f32>) = (m.field("mean")?, m.field("std")?);
         if mean.len() != encoder_config.sizes[0] || std.len() != mean.len() {
-            return Err(bad("standardisation statistics of the wrong size".into()));
+            return Err(m.error("standardisation statistics of the wrong size".into()));
         }
         let policy = Td3BcPolicy::load(&dir.join("policy"), c, pi0.log_std.len())?;
         Ok(LusrPolicy {

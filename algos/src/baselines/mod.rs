@@ -71,9 +71,41 @@ pub fn paired(data: &Dataset) -> Result<Paired<'_>> {
     })
 }
 
-/// A policy folder's metadata file `dir/file` as JSON, refused unless its `format` is `format`.
-/// Errors name the file.
-pub fn read_meta(dir: &Path, file: &str, format: &str) -> Result<serde_json::Value> {
+/// A policy folder's metadata file read by [`read_meta`]: its JSON and typed getters whose errors
+/// name the file.
+pub struct Meta {
+    pub v: serde_json::Value,
+    path: std::path::PathBuf,
+}
+
+impl Meta {
+    /// A checkpoint error about this file.
+    pub fn error(&self, message: String) -> AlgoError {
+        meta_error(&self.path, message)
+    }
+    /// The non-negative integer `key`.
+    pub fn usize(&self, key: &str) -> Result<usize> {
+        self.v[key]
+            .as_u64()
+            .map(|x| x as usize)
+            .ok_or_else(|| self.error(format!("no {key}")))
+    }
+    /// The number `key`.
+    pub fn f32(&self, key: &str) -> Result<f32> {
+        self.v[key]
+            .as_f64()
+            .map(|x| x as f32)
+            .ok_or_else(|| self.error(format!("no {key}")))
+    }
+    /// The field `key` deserialised.
+    pub fn field<T: serde::de::DeserializeOwned>(&self, key: &str) -> Result<T> {
+        serde_json::from_value(self.v[key].clone()).map_err(|e| self.error(format!("{key}: {e}")))
+    }
+}
+
+/// A policy folder's metadata file `dir/file`, refused unless its `format` is `format`. Errors
+/// name the file.
+pub fn read_meta(dir: &Path, file: &str, format: &str) -> Result<Meta> {
     let path = dir.join(file);
     let bad = |m: String| meta_error(&path, m);
     let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("cannot read: {e}")))?;
@@ -82,7 +114,7 @@ pub fn read_meta(dir: &Path, file: &str, format: &str) -> Result<serde_json::Val
     if v["format"] != format {
         return Err(bad(format!("format {}, expected {format}", v["format"])));
     }
-    Ok(v)
+    Ok(Meta { v, path })
 }
 
 /// A checkpoint error about `path`.

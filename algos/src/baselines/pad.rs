@@ -420,13 +420,8 @@ impl PadPolicy {
 
     /// Reads a policy saved by [`save`](Self::save).
     pub fn load(dir: &Path) -> Result<PadPolicy> {
-        let v = super::read_meta(dir, META, FORMAT)?;
-        let bad = |m: String| super::meta_error(&dir.join(META), m);
-        let field = |k: &str| {
-            serde_json::from_value::<Vec<f32>>(v[k].clone()).map_err(|e| bad(format!("{k}: {e}")))
-        };
-        let sizes: [Vec<usize>; 3] =
-            serde_json::from_value(v["sizes"].clone()).map_err(|e| bad(format!("sizes: {e}")))?;
+        let m = super::read_meta(dir, META, FORMAT)?;
+        let sizes: [Vec<usize>; 3] = m.field("sizes")?;
         let acts = [Activation::Tanh, Activation::Tanh, Activation::Relu];
         let mut nets = Vec::new();
         for ((name, s), a) in ["encoder", "action_head", "ss_head"]
@@ -442,12 +437,12 @@ impl PadPolicy {
                 &device(),
             )?));
         }
-        let (mean, std) = (field("mean")?, field("std")?);
+        let (mean, std): (Vec<f32>, Vec<f32>) = (m.field("mean")?, m.field("std")?);
         let d = sizes[0].first().copied().unwrap_or(0);
         if mean.len() != d || std.len() != d || std.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-            return Err(bad(
-                "standardisation statistics of the wrong size or non-positive".into(),
-            ));
+            return Err(
+                m.error("standardisation statistics of the wrong size or non-positive".into())
+            );
         }
         let ss_head = nets.pop().expect("three nets");
         let action_head = nets.pop().expect("three nets");
@@ -458,9 +453,7 @@ impl PadPolicy {
             ss_head,
             mean,
             std,
-            obs_clip: v["obs_clip"]
-                .as_f64()
-                .ok_or_else(|| bad("no obs_clip".into()))? as f32,
+            obs_clip: m.f32("obs_clip")?,
         })
     }
 }

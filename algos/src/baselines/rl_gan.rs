@@ -106,15 +106,12 @@ impl RlGanPolicy {
 
     /// Reads a policy saved by [`save`](Self::save).
     pub fn load(dir: &Path) -> Result<RlGanPolicy> {
-        let v = super::read_meta(dir, META, FORMAT)?;
-        let bad = |m: String| super::meta_error(&dir.join(META), m);
-        let dims: Vec<usize> = serde_json::from_value(v["obs_dims"].clone())
-            .map_err(|e| bad(format!("corrupt obs_dims: {e}")))?;
-        let act_dim = v["act_dim"]
-            .as_u64()
-            .ok_or_else(|| bad("no act_dim".into()))? as usize;
+        let m = super::read_meta(dir, META, FORMAT)?;
+        let dims: Vec<usize> = serde_json::from_value(m.v["obs_dims"].clone())
+            .map_err(|e| m.error(format!("corrupt obs_dims: {e}")))?;
+        let act_dim = m.usize("act_dim")?;
         let Some(&d0) = dims.first() else {
-            return Err(bad("no observation sizes".into()));
+            return Err(m.error("no observation sizes".into()));
         };
         let pi0 = PpoPolicy::load(&dir.join("pi0"), d0, act_dim)?;
         let translators = dims

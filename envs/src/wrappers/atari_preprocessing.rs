@@ -47,6 +47,8 @@ pub struct AtariPreprocessing<E> {
     /// The last two captured frames (after grey-scale, before the resize).
     buffers: [Option<Image>; 2],
     lives: Option<f64>,
+    /// The resize from the env's frame to `screen_size`², planned once.
+    resize: AreaResize,
 }
 
 impl<E: Env> AtariPreprocessing<E> {
@@ -70,6 +72,7 @@ impl<E: Env> AtariPreprocessing<E> {
             )));
         }
         let c = if cfg.grayscale { 1 } else { b.shape[2] };
+        let resize = AreaResize::new((b.shape[0], b.shape[1]), (cfg.screen_size, cfg.screen_size));
         let space = Space::Box(BoxSpace::uniform(
             0.0,
             255.0,
@@ -83,6 +86,7 @@ impl<E: Env> AtariPreprocessing<E> {
             rng: StdRng::seed_from_u64(0),
             buffers: [None, None],
             lives: None,
+            resize,
         })
     }
 
@@ -109,11 +113,7 @@ impl<E: Env> AtariPreprocessing<E> {
                 .zip(&b.data)
                 .for_each(|(a, b)| *a = (*a).max(*b));
         }
-        Obs::Image(resize_area(
-            &frame,
-            self.cfg.screen_size,
-            self.cfg.screen_size,
-        ))
+        Obs::Image(self.resize.apply(&frame))
     }
 }
 
@@ -138,44 +138,69 @@ pub fn grey(img: &Image) -> Image {
 /// Area-average resize (cv2's `INTER_AREA` for shrinking): each output pixel is the mean of the
 /// input region it covers, input pixels weighted by their covered fraction, rounded half to even.
 pub fn resize_area(img: &Image, height: usize, width: usize) -> Image {
-    let (sy, sx) = (
-        img.height as f64 / height as f64,
-        img.width as f64 / width as f64,
-    );
-    // Per output index: the input indices it covers with their weights.
-    let spans = |n_out: usize, scale: f64, n_in: usize| -> Vec<Vec<(usize, f64)>> {
-        (0..n_out)
-            .map(|o| {
-                let (lo, hi) = (o as f64 * scale, (o as f64 + 1.0) * scale);
-                (lo.floor() as usize..(hi.ceil() as usize).min(n_in))
-                    .map(|i| (i, (hi.min(i as f64 + 1.0) - lo.max(i as f64)).max(0.0)))
-                    .filter(|(_, w)| *w > 0.0)
-                    .collect()
-            })
-            .collect()
-    };
-    let (rows, cols) = (spans(height, sy, img.height), spans(width, sx, img.width));
-    let c = img.channels;
-    let mut data = vec![0u8; height * width * c];
-    for (r, rw) in rows.iter().enumerate() {
-        for (q, cw) in cols.iter().enumerate() {
-            for ch in 0..c {
-                let mut acc = 0.0;
-                for &(i, wi) in rw {
-                    for &(j, wj) in cw {
-                        acc += wi * wj * img.data[(i * img.width + j) * c + ch] as f64;
-                    }
-                }
-                data[(r * width + q) * c + ch] =
-                    (acc / (sy * sx)).round_ties_even().min(255.0) as u8;
-            }
+    AreaResize::new((img.height, img.width), (height, width)).apply(img)
+}
+
+/// A planned [`resize_area`] between two frame sizes: which input pixels each output row and
+/// column covers, and by how much.
+#[derive(Clone, Debug)]
+pub struct AreaResize {
+    out: (usize, usize),
+    in_width: usize,
+    rows: Vec<Vec<(usize, f64)>>,
+    cols: Vec<Vec<(usize, f64)>>,
+    area: f64,
+}
+
+impl AreaResize {
+    /// The plan from `(height, width)` frames to `out` frames.
+    pub fn new((h, w): (usize, usize), out: (usize, usize)) -> Self {
+        // Per output index: the input indices it covers with their weights.
+        let spans = |n_out: usize, n_in: usize| -> Vec<Vec<(usize, f64)>> {
+            let scale = n_in as f64 / n_out as f64;
+            (0..n_out)
+                .map(|o| {
+                    let (lo, hi) = (o as f64 * scale, (o as f64 + 1.0) * scale);
+                    (lo.floor() as usize..(hi.ceil() as usize).min(n_in))
+                        .map(|i| (i, (hi.min(i as f64 + 1.0) - lo.max(i as f64)).max(0.0)))
+                        .filter(|(_, w)| *w > 0.0)
+                        .collect()
+                })
+                .collect()
+        };
+        Self {
+            out,
+            in_width: w,
+            rows: spans(out.0, h),
+            cols: spans(out.1, w),
+            area: (h as f64 / out.0 as f64) * (w as f64 / out.1 as f64),
         }
     }
-    Image {
-        height,
-        width,
-        channels: c,
-        data,
+
+    /// `img` (of the planned input size) resized.
+    pub fn apply(&self, img: &Image) -> Image {
+        let ((height, width), c) = (self.out, img.channels);
+        let mut data = vec![0u8; height * width * c];
+        for (r, rw) in self.rows.iter().enumerate() {
+            for (q, cw) in self.cols.iter().enumerate() {
+                for ch in 0..c {
+                    let mut acc = 0.0;
+                    for &(i, wi) in rw {
+                        for &(j, wj) in cw {
+                            acc += wi * wj * img.data[(i * self.in_width + j) * c + ch] as f64;
+                        }
+                    }
+                    data[(r * width + q) * c + ch] =
+                        (acc / self.area).round_ties_even().min(255.0) as u8;
+                }
+            }
+        }
+        Image {
+            height,
+            width,
+            channels: c,
+            data,
+        }
     }
 }
 
