@@ -6,6 +6,7 @@ mod plot_cmd;
 mod plugin_cmd;
 mod render_cmd;
 pub mod run_cmd;
+mod slurm;
 mod sweep_cmd;
 mod train_cmd;
 mod train_dqn;

@@ -42,6 +42,10 @@ pub struct RunArgs {
     /// π_0 cache folder (default $SERL_BENCH_CACHE or ~/.cache/serl-bench/pi0).
     #[arg(long)]
     pub cache: Option<PathBuf>,
+    /// Only pretrain π_0 into the cache (or find it there) and stop: what a sweep's
+    /// pretraining job on a cluster runs.
+    #[arg(long)]
+    pub pretrain_only: bool,
     /// The methods' own switches given on the command line (`--no-recon`, `--fixed-kappa 0.5`),
     /// as (flag, value); filled from the flags the registered methods declare.
     #[arg(skip)]
@@ -50,7 +54,7 @@ pub struct RunArgs {
 
 #[derive(Args, Debug)]
 pub struct ReportArgs {
-    /// Run folders (each with results.json).
+    /// Run folders (each with results.json), or sweep folders (their finished runs).
     #[arg(required = true)]
     pub runs: Vec<PathBuf>,
     /// Also draw the comparison as a bar chart PNG.
@@ -135,6 +139,9 @@ pub fn prepare(zoo: &Zoo, a: &RunArgs) -> Result<RunSpec> {
 /// Runs the protocol for `a` with the algorithms of `zoo`.
 pub fn run(zoo: &Zoo, a: &RunArgs) -> Result<()> {
     let spec = prepare(zoo, a)?;
+    if a.pretrain_only {
+        return pretrain(zoo, &spec);
+    }
     let (out, algo) = (spec.out.clone(), spec.algo.clone());
     let algo = algo.as_str();
     println!("run folder: {}", out.display());
@@ -178,6 +185,25 @@ pub fn run(zoo: &Zoo, a: &RunArgs) -> Result<()> {
         t0.elapsed().as_secs_f64() / 60.0,
         out.join("results.json").display()
     );
+    Ok(())
+}
+
+/// `--pretrain-only`: π_0 of every seed into the cache, one line per seed.
+fn pretrain(zoo: &Zoo, spec: &RunSpec) -> Result<()> {
+    let mut say = |e: Event| match e {
+        Event::Message(m) => eprintln!("{m}"),
+        Event::Phase { seed, phase } => eprintln!("seed {seed}: {phase}"),
+        Event::Progress { .. } => {}
+    };
+    let cached = protocol::pretrain(zoo, spec, &mut say)?;
+    for (seed, hit) in spec.seeds.iter().zip(cached) {
+        let how = if hit {
+            "was in the cache"
+        } else {
+            "pretrained"
+        };
+        println!("seed {seed}: π_0 {how} ({})", spec.cache.display());
+    }
     Ok(())
 }
 
@@ -322,14 +348,15 @@ fn plots(out: &Path, r: &RunResults, method: &Method) -> Result<()> {
 
 /// `serl-bench report`: the Table 1 style Markdown table of normalised scores.
 pub fn report(a: &ReportArgs) -> Result<()> {
-    let table = serl_zoo::report::score_table(&a.runs)?;
+    let runs = expand_sweeps(&a.runs)?;
+    let table = serl_zoo::report::score_table(&runs)?;
     for m in &table.merged {
         eprintln!("note: {m}");
     }
     let paper = serl_zoo::report::references(serl_zoo::report::PAPER_TABLE1)?;
     print!("{}", table.markdown(&paper));
     if let Some(f) = &a.table1 {
-        table1(&table, &paper, f, &a.runs)?;
+        table1(&table, &paper, f, &runs)?;
     }
     if let Some(p) = &a.plot {
         let groups: Vec<plot::BarGroup> = table
@@ -348,6 +375,29 @@ pub fn report(a: &ReportArgs) -> Result<()> {
         println!("{}", p.display());
     }
     Ok(())
+}
+
+/// The run folders given, a sweep folder (with `sweep.json`) standing for its finished runs.
+fn expand_sweeps(given: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in given {
+        if !p.join("sweep.json").is_file() {
+            out.push(p.clone());
+            continue;
+        }
+        let mut runs: Vec<PathBuf> = std::fs::read_dir(p)
+            .with_context(|| format!("reading the sweep folder {}", p.display()))?
+            .flatten()
+            .map(|e| e.path())
+            .filter(|d| d.join("results.json").is_file())
+            .collect();
+        if runs.is_empty() {
+            bail!("the sweep folder {} has no finished run yet", p.display());
+        }
+        runs.sort();
+        out.extend(runs);
+    }
+    Ok(out)
 }
 
 /// `--table1 FILE`: the Markdown table and `FILE`'s stem `-<task>.png` per task: J_n/J_0 per

@@ -24,6 +24,7 @@
 //! # set = […], envs = […], seeds = […], preset = "quick" override the defaults for this run
 //! ```
 use super::run_cmd::{self, RunArgs};
+use super::slurm;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -34,9 +35,13 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 #[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct SweepArgs {
+    #[command(subcommand)]
+    pub action: Option<SweepAction>,
     /// The sweep spec (TOML: defaults, then one `[[run]]` table per method setting).
-    pub spec: PathBuf,
+    #[arg(required = true)]
+    pub spec: Option<PathBuf>,
     /// Concurrent runs (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -46,9 +51,28 @@ pub struct SweepArgs {
     /// π_0 cache folder (default: the spec's `cache`, else the runs' default).
     #[arg(long)]
     pub cache: Option<PathBuf>,
-    /// Check the spec and list the cells with their state and command, run nothing.
+    /// Check the spec and list the cells with their state and command (with --slurm: print the
+    /// batch scripts and the sbatch commands), run and submit nothing.
     #[arg(long)]
     pub dry_run: bool,
+    #[command(flatten)]
+    pub slurm: slurm::SlurmOptions,
+}
+
+/// What to do with a sweep folder.
+#[derive(clap::Subcommand, Debug)]
+pub enum SweepAction {
+    /// Done / running / queued / failed per run of a sweep folder (run folders, squeue).
+    Status {
+        /// The sweep folder.
+        dir: PathBuf,
+    },
+    /// Resubmit to Slurm what failed or was cancelled in a sweep folder submitted with --slurm
+    /// (an interrupted run resumes from its last phase).
+    Resume {
+        /// The sweep folder.
+        dir: PathBuf,
+    },
 }
 
 /// The spec file.
@@ -106,12 +130,17 @@ const STATE_FILE: &str = "sweep.json";
 const STATE_FORMAT: &str = "serl-bench/sweep/1";
 
 pub fn run(zoo: &Zoo, a: &SweepArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&a.spec)
-        .with_context(|| format!("reading the sweep spec {}", a.spec.display()))?;
+    match &a.action {
+        Some(SweepAction::Status { dir }) => return status(dir),
+        Some(SweepAction::Resume { dir }) => return slurm::resume(dir),
+        None => {}
+    }
+    let spec_path = a.spec.as_ref().context("give a sweep spec")?;
+    let text = std::fs::read_to_string(spec_path)
+        .with_context(|| format!("reading the sweep spec {}", spec_path.display()))?;
     let spec: Spec =
-        toml::from_str(&text).with_context(|| format!("sweep spec {}", a.spec.display()))?;
-    let stem = a
-        .spec
+        toml::from_str(&text).with_context(|| format!("sweep spec {}", spec_path.display()))?;
+    let stem = spec_path
         .file_stem()
         .and_then(|s| s.to_str())
         .unwrap_or("spec");
@@ -128,6 +157,25 @@ pub fn run(zoo: &Zoo, a: &SweepArgs) -> Result<()> {
     });
     if jobs == 0 {
         bail!("--jobs must be at least 1");
+    }
+    if a.slurm.slurm {
+        let tasks: Vec<slurm::Task> = cells
+            .iter()
+            .map(|c| slurm::Task {
+                name: &c.name,
+                args: &c.args,
+                pi0: &c.pi0,
+            })
+            .collect();
+        if !a.dry_run {
+            std::fs::create_dir_all(out.join("logs"))
+                .with_context(|| format!("creating {}", out.display()))?;
+        }
+        slurm::submit(&out, &tasks, &a.slurm, a.dry_run)?;
+        if !a.dry_run {
+            save_state(&out, &cells)?;
+        }
+        return Ok(());
     }
     if a.dry_run {
         for c in &cells {
@@ -208,6 +256,7 @@ fn cells(zoo: &Zoo, spec: &Spec, out: &Path, cache: &Path) -> Result<Vec<Cell>> 
                     sets: spec.set.iter().chain(&r.set).cloned().collect(),
                     cache: Some(cache.to_path_buf()),
                     ablations: switches.clone(),
+                    pretrain_only: false,
                 };
                 let prepared = run_cmd::prepare(zoo, &run).with_context(ctx)?;
                 let agent = zoo
@@ -346,6 +395,38 @@ fn state(out: &Path, c: &Cell) -> &'static str {
     } else {
         "todo"
     }
+}
+
+/// `sweep status DIR`: each run's state — done (results.json), running / queued (squeue), failed
+/// (the exit its job left), partial or todo (never submitted) — and a count per state.
+fn status(out: &Path) -> Result<()> {
+    let path = out.join(STATE_FILE);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{} is not a sweep folder (no {STATE_FILE})", out.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is corrupt", path.display()))?;
+    let cells: Vec<Cell> = serde_json::from_value(v["cells"].clone())
+        .with_context(|| format!("{} is corrupt", path.display()))?;
+    let jobs = if slurm::is_slurm_sweep(out) {
+        slurm::job_states(out)?
+    } else {
+        Default::default()
+    };
+    let mut counts: std::collections::BTreeMap<&str, usize> = Default::default();
+    for c in &cells {
+        let (word, detail) = match (state(out, c), jobs.get(&c.name)) {
+            ("done", _) => ("done", String::new()),
+            (_, Some((slurm::JobState::Queued, id))) => ("queued", id.clone()),
+            (_, Some((slurm::JobState::Running, id))) => ("running", id.clone()),
+            (_, Some((slurm::JobState::Ended(how), id))) => ("failed", format!("{id}: {how}")),
+            (s, None) => (s, String::new()),
+        };
+        *counts.entry(word).or_default() += 1;
+        println!("{word:<8} {:<36} {detail}", c.name);
+    }
+    let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    println!("{} runs: {}", cells.len(), summary.join(", "));
+    Ok(())
 }
 
 /// What a running cell is doing, from its run folder: pretraining or the stage in progress.

@@ -16,6 +16,7 @@
 //! `results.json` / `stages.csv` once the seeds finish. Starting a run again with the same
 //! folder resumes after the last completed phase; a folder made with another config is refused.
 pub mod evaluation;
+pub mod lock_file;
 pub mod pi0_cache;
 pub mod results;
 pub mod run_state;
@@ -252,6 +253,7 @@ fn open_folder(spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<()> {
 /// Runs (or resumes) the protocol for every seed of `spec`; `ui` sees progress.
 pub fn run(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<RunResults> {
     let (method, proto, schedule, n_stages) = prepare(zoo, spec)?;
+    let _running = lock_folder(spec, ui)?;
     open_folder(spec, ui)?;
     let columns: Vec<&'static str> = method.columns.iter().map(|c| c.key).collect();
     let variants: Vec<&'static str> = method.variants.iter().map(|v| v.name).collect();
@@ -274,6 +276,48 @@ pub fn run(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<RunRe
     );
     results.write(&spec.out, &columns, &variants)?;
     Ok(results)
+}
+
+/// Pretrains (or finds in the cache) π_0 of every seed of `spec` and stops: what a cluster's
+/// pretraining job runs before the method runs that need its entry (each part trains in
+/// `spec.out/seed-S/`, resumable). Returns, per seed, whether it came from the cache.
+pub fn pretrain(zoo: &Zoo, spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<Vec<bool>> {
+    prepare(zoo, spec)?;
+    let _running = lock_folder(spec, ui)?;
+    let mut cached = Vec::new();
+    for &seed in &spec.seeds {
+        let mut agent = zoo.make(&spec.algo, &spec.config, &spec.env)?;
+        let dir = spec.out.join(format!("seed-{seed}"));
+        std::fs::create_dir_all(&dir).map_err(io(format!("creating {}", dir.display())))?;
+        ui(Event::Phase {
+            seed,
+            phase: "pretrain π_0",
+        });
+        let (_, hit) = pi0_cache::obtain(spec, agent.as_mut(), seed, &dir, ui)?;
+        cached.push(hit);
+    }
+    Ok(cached)
+}
+
+/// Takes `run.lock` in the run folder, waiting while another live process runs it (a job
+/// resubmitted beside the one still running, say), so that one folder is never run twice at
+/// once; a lock left by a killed run is taken over ([`lock_file`]).
+fn lock_folder(spec: &RunSpec, ui: &mut dyn FnMut(Event)) -> Result<lock_file::LockFile> {
+    std::fs::create_dir_all(&spec.out).map_err(io(format!(
+        "creating the run folder {}",
+        spec.out.display()
+    )))?;
+    let path = spec.out.join("run.lock");
+    lock_file::LockFile::acquire(&path, lock_file::LockTimes::default(), &mut |w| {
+        ui(Event::Message(match w {
+            lock_file::LockWait::Held(o) => {
+                format!("waiting for another process running this run folder ({o})")
+            }
+            lock_file::LockWait::TookOver(o) => {
+                format!("took over the run folder from a run that stopped ({o})")
+            }
+        }))
+    })
 }
 
 /// The default π_0 cache: `$SERL_BENCH_CACHE`, else `~/.cache/serl-bench/pi0`.

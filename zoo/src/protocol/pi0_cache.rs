@@ -3,10 +3,12 @@
 //! ([`crate::Agent::pretrain_key`]), so that every method and ablation with equal pretraining
 //! reuses one π_0. An entry is complete when its `done` file exists; it is written under a name
 //! of this process and renamed into place, so that a run never reads a half-written entry, under
-//! a file lock per entry, so that runs needing the same π_0 at once train it once.
+//! a lock file per entry ([`super::lock_file`], safe on a shared filesystem), so that runs
+//! needing the same π_0 at once — on one machine or on a cluster's nodes — train it once.
 use crate::agent::{Agent, Report};
 use crate::config::fnv1a;
 use crate::error::{Result, io};
+use crate::protocol::lock_file::{LockFile, LockTimes, LockWait};
 use crate::protocol::{Event, RunSpec};
 use std::path::{Path, PathBuf};
 
@@ -116,28 +118,33 @@ fn part_label(part: usize) -> String {
     }
 }
 
-/// Takes `<cache>/<key>.lock` for this process, waiting while another process holds it: runs
-/// that need the same π_0 at once train it once (the first; the others then load its entry). The
-/// lock is the OS's advisory file lock, released when the file is closed — also when the
-/// holding process is killed, so a stale lock never blocks.
-fn lock(cache: &Path, key: &str, seed: u64, ui: &mut dyn FnMut(Event)) -> Result<std::fs::File> {
-    let err = io("locking the π_0 cache");
+/// Takes `<cache>/<key>.lock` for this process, waiting while another live process holds it:
+/// runs that need the same π_0 at once train it once (the first; the others then load its entry).
+/// A lock left by a killed run is taken over ([`super::lock_file`]: at once on this host, after
+/// the stale time from another node), and the half-written `.partial-*` entries it left are
+/// removed once the lock is held.
+fn lock(cache: &Path, key: &str, seed: u64, ui: &mut dyn FnMut(Event)) -> Result<LockFile> {
     std::fs::create_dir_all(cache).map_err(io("creating the π_0 cache"))?;
     let path = cache.join(format!("{key}.lock"));
-    let f = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(&path)
-        .map_err(io("locking the π_0 cache"))?;
-    if f.try_lock().is_err() {
-        ui(Event::Message(format!(
-            "seed {seed}: waiting for another run training this π_0 ({})",
-            path.display()
-        )));
-        f.lock().map_err(err)?;
+    let lock = LockFile::acquire(&path, LockTimes::default(), &mut |w| {
+        ui(Event::Message(match w {
+            LockWait::Held(o) => format!(
+                "seed {seed}: waiting for another run training this π_0 ({o}; {})",
+                path.display()
+            ),
+            LockWait::TookOver(o) => format!(
+                "seed {seed}: took over the π_0 lock {} left by a run that stopped ({o})",
+                path.display()
+            ),
+        }))
+    })?;
+    let partial = format!("{key}.partial-");
+    for e in std::fs::read_dir(cache).into_iter().flatten().flatten() {
+        if e.file_name().to_string_lossy().starts_with(&partial) {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
     }
-    Ok(f)
+    Ok(lock)
 }
 
 /// Copies π_0's training curve from its cache entry into the seed folder (`pi0-metrics.csv`).
