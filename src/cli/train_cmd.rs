@@ -12,12 +12,12 @@ use serl_envs::{Env, make_with, parse_kwargs};
 use std::path::PathBuf;
 use std::time::Instant;
 
-const ALGOS: &[&str] = &["ppo", "wocar-ppo", "dqn"];
+const ALGOS: &[&str] = &["ppo", "wocar-ppo", "dqn", "radial-dqn"];
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     /// Backbone to train: ppo or wocar-ppo (robust PPO with the task's Wocar settings) on the
-    /// MuJoCo tasks, dqn on the arcade games.
+    /// MuJoCo tasks, dqn or radial-dqn (DQN with RADIAL's IBP loss) on the arcade games.
     #[arg(long)]
     pub algo: String,
     #[command(flatten)]
@@ -61,7 +61,8 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 1000)]
     pub seed: u64,
     /// Radius of the worst-case observation attack of the robustness measurement (normalised
-    /// observations; default: the task's Wocar-PPO ε). 0 skips it.
+    /// observations; default: the task's Wocar-PPO ε; for a Q-network on frames, pixel units / 255,
+    /// default 3/255, a 10-step PGD attack). 0 skips it.
     #[arg(long)]
     pub attack_eps: Option<f32>,
 }
@@ -75,7 +76,7 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
 }
 
 pub fn train(a: &TrainArgs) -> Result<()> {
-    if a.algo == "dqn" {
+    if a.algo == "dqn" || a.algo == "radial-dqn" {
         return super::train_dqn::train(a);
     }
     let Some(backbone) = Pi0Backbone::parse(&a.algo) else {
@@ -191,6 +192,11 @@ pub fn train(a: &TrainArgs) -> Result<()> {
 }
 
 pub fn eval(a: &EvalArgs) -> Result<()> {
+    for dir in [a.policy.join("policy"), a.policy.clone()] {
+        if dir.join("net.json").is_file() {
+            return super::train_dqn::eval(&dir, &a.env, a.episodes, a.seed, a.attack_eps);
+        }
+    }
     let mut env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
     let dir = if a.policy.join("policy").join("policy.json").is_file() {
         a.policy.join("policy")

@@ -1,19 +1,23 @@
-//! `serl-bench train --algo dqn --env pong`: DQN ([`serl_algos::backbones::dqn`]) on an arcade game
+//! `serl-bench train --algo dqn|radial-dqn --env pong`: DQN (RADIAL-DQN's robust loss with
+//! `radial-dqn`) ([`serl_algos::backbones::dqn`]) on an arcade game
 //! behind the ALE stack spelled out here — `AtariPreprocessing` (no-op reset, frame skip 4 with
 //! max-pooling, grey, resize to `--screen`²), `FrameStackObservation` (`--stack` frames), rewards
 //! clipped to ±1 for learning; `--dqn-preset radial` is RADIAL-DQN's pipeline (one 84×84 frame,
 //! restricted actions; its 168×168 crop is left out) — with a progress bar, `metrics.csv` (a row per episode and per
 //! 1,000 steps), the Q-network in `policy/` and `summary.json` with the greedy policy's unclipped
 //! returns.
+use super::env_cmd::EnvArgs;
 use super::train_cmd::TrainArgs;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use serl_algos::backbones::dqn::{self, DqnConfig, DqnPolicy};
+use serl_algos::backbones::dqn::{self, DqnConfig, DqnPolicy, RadialConfig};
+use serl_algos::backbones::pixel_attack::{self, PgdAttack};
 use serl_envs::wrappers::{
     AtariConfig, AtariPreprocessing, ClipReward, FrameStackObservation, RestrictActions,
 };
-use serl_envs::{Action, Env, make_with, parse_kwargs};
+use serl_envs::{Env, make_with, parse_kwargs};
 use std::io::Write;
+use std::path::Path;
 use std::time::Instant;
 
 /// The frame side, frames stacked and actions kept (None: all) of `--dqn-preset`.
@@ -35,10 +39,14 @@ fn radial_actions(id: &str) -> Option<usize> {
     }
 }
 
-/// The observation pipeline of the arcade games for DQN.
-fn stack(a: &TrainArgs, clip: bool) -> Result<Box<dyn Env>> {
-    let env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
-    let (screen, frames, actions) = pipeline(a, env.id())?;
+/// The ALE stack of the arcade games for DQN: `actions` kept (None: all), frames resized to
+/// `screen`², `frames` stacked, rewards clipped to ±1 when `clip`.
+fn stack(
+    env: &EnvArgs,
+    (screen, frames, actions): (usize, usize, Option<usize>),
+    clip: bool,
+) -> Result<Box<dyn Env>> {
+    let env = make_with(&env.env, &parse_kwargs(&env.set)?)?;
     let env: Box<dyn Env> = match actions {
         Some(n) => Box::new(RestrictActions::new(env, n)?),
         None => env,
@@ -55,38 +63,34 @@ fn stack(a: &TrainArgs, clip: bool) -> Result<Box<dyn Env>> {
     })
 }
 
-/// The greedy policy's returns over `episodes` episodes (seeds 1000..).
-fn evaluate(p: &DqnPolicy, env: &mut dyn Env, episodes: usize) -> Result<Vec<f64>> {
-    let mut out = Vec::new();
-    for e in 0..episodes {
-        let (mut obs, _) = env.reset(Some(1000 + e as u64))?;
-        let mut ret = 0.0;
-        loop {
-            let s = env.step(&Action::Discrete(p.act(&obs)?))?;
-            ret += s.reward;
-            if s.terminated || s.truncated {
-                break;
-            }
-            obs = s.obs;
-        }
-        out.push(ret);
+/// DQN's settings for `--algo dqn|radial-dqn` and `--dqn-preset`: the Nature CNN (with its
+/// 512-unit layer) for RADIAL's 84×84 frames, the default small CNN otherwise; RADIAL's robust
+/// loss for `radial-dqn`.
+fn config(a: &TrainArgs) -> DqnConfig {
+    let mut cfg = DqnConfig {
+        total_steps: a.steps,
+        seed: a.seed,
+        radial: (a.algo == "radial-dqn").then(RadialConfig::default),
+        ..DqnConfig::default()
+    };
+    if a.dqn_preset.as_deref() == Some("radial") {
+        cfg.conv = dqn::NATURE_CNN.to_vec();
+        cfg.hidden = vec![512];
     }
-    Ok(out)
+    cfg
 }
 
 pub fn train(a: &TrainArgs) -> Result<()> {
     if a.out.join("summary.json").is_file() {
         bail!("{} holds a finished run (summary.json)", a.out.display());
     }
-    let mut env = stack(a, true)?;
-    let cfg = DqnConfig {
-        total_steps: a.steps,
-        seed: a.seed,
-        ..DqnConfig::default()
-    };
+    let probe = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
+    let pipe = pipeline(a, probe.id())?;
+    let mut env = stack(&a.env, pipe, true)?;
+    let cfg = config(a);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let config = serde_json::json!({"algo": "dqn", "env": env.id(), "env_kwargs": a.env.set,
-        "screen": a.screen, "stack": a.stack, "dqn_preset": a.dqn_preset, "dqn": cfg});
+    let config = serde_json::json!({"algo": a.algo, "env": env.id(), "env_kwargs": a.env.set,
+        "screen": pipe.0, "stack": pipe.1, "kept_actions": pipe.2, "dqn_preset": a.dqn_preset, "dqn": cfg});
     std::fs::write(
         a.out.join("config.json"),
         serde_json::to_string_pretty(&config)?,
@@ -114,18 +118,13 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     io.context("writing metrics.csv")?;
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
-    let mlp = policy.net.to_mlp(&serl_algos::nn::device());
-    serl_algos::nn::save_policy_dir(
-        &a.out.join("policy"),
-        "dqn/q",
-        "serl-bench/dqn-policy/1",
-        &serl_algos::nn::MlpConfig::new(mlp.sizes(), serl_algos::nn::Activation::Relu),
-        &mlp,
-        serde_json::json!({"actions": policy.actions, "dueling": policy.dueling, "screen": a.screen, "stack": a.stack}),
-    )?;
-    let returns = evaluate(&policy, stack(a, false)?.as_mut(), a.eval_episodes)?;
+    let meta = serde_json::json!({"env": env.id(), "screen": pipe.0, "stack": pipe.1,
+        "kept_actions": pipe.2, "trained_as": a.algo});
+    policy.save(&a.out.join("policy"), meta)?;
+    let mut clean = stack(&a.env, pipe, false)?;
+    let returns = pixel_attack::evaluate(&policy, clean.as_mut(), a.eval_episodes, 1000, None)?;
     let mean = returns.iter().sum::<f64>() / returns.len().max(1) as f64;
-    let summary = serde_json::json!({"algo": "dqn", "env": env.id(), "steps": a.steps, "seed": a.seed,
+    let summary = serde_json::json!({"algo": a.algo, "env": env.id(), "steps": a.steps, "seed": a.seed,
         "final_return": mean, "eval_returns": returns, "wall_s": wall,
         "env_steps_per_sec": a.steps as f64 / wall});
     std::fs::write(
@@ -133,5 +132,55 @@ pub fn train(a: &TrainArgs) -> Result<()> {
         serde_json::to_string_pretty(&summary)?,
     )?;
     println!("{summary}");
+    Ok(())
+}
+
+/// `serl-bench eval --policy DIR` on a Q-network: greedy returns on the pipeline it was trained
+/// with (from its meta), and with `--attack-eps` (pixel units / 255; default RADIAL's 3/255)
+/// the return under a 10-step PGD attack.
+pub fn eval(dir: &Path, env: &EnvArgs, episodes: usize, seed: u64, eps: Option<f32>) -> Result<()> {
+    let (policy, meta) = DqnPolicy::load(dir)?;
+    let pipe = (
+        meta["screen"]
+            .as_u64()
+            .context("the policy's meta has no screen")? as usize,
+        meta["stack"]
+            .as_u64()
+            .context("the policy's meta has no stack")? as usize,
+        meta["kept_actions"].as_u64().map(|n| n as usize),
+    );
+    let mut e = stack(env, pipe, false)?;
+    let trained_on = meta["env"].as_str().unwrap_or("");
+    if !trained_on.is_empty() && trained_on != e.id() {
+        bail!(
+            "the policy in {} was trained on {trained_on}, not {}",
+            dir.display(),
+            e.id()
+        );
+    }
+    let eps = eps.unwrap_or(RadialConfig::default().eps);
+    if !(eps.is_finite() && eps >= 0.0) {
+        bail!("--attack-eps must be finite and ≥ 0, got {eps}");
+    }
+    let clean = pixel_attack::evaluate(&policy, e.as_mut(), episodes, seed, None)?;
+    let attack = PgdAttack { eps, steps: 10 };
+    let attacked = if eps > 0.0 {
+        Some(pixel_attack::evaluate(
+            &policy,
+            e.as_mut(),
+            episodes,
+            seed,
+            Some(attack),
+        )?)
+    } else {
+        None
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    println!(
+        "{}",
+        serde_json::json!({"env": e.id(), "episodes": episodes, "mean_return": mean(&clean),
+            "returns": clean, "attack_eps": eps, "attacked_mean_return": attacked.as_deref().map(mean),
+            "attacked_returns": attacked})
+    );
     Ok(())
 }

@@ -12,15 +12,47 @@
 //! - `dueling` (Wang et al. 2016): the network's last layer has 1 + |A| outputs (V, A) and
 //!   Q = V + A − mean(A).
 //!
-//! The network is a ReLU MLP over the flattened frame (`hidden`). The Nature CNN is left out
-//! here; see docs/games/ for the observation size that keeps a CPU run short.
+//! The network ([`crate::nn::conv::ConvNet`]) is `conv` convolutions (ReLU, valid padding) then
+//! fully connected `hidden` layers; `conv = []` makes it an MLP on the flattened frame.
+//! [`NATURE_CNN`] is the paper-size network (Mnih et al. 2015; RADIAL-DQN's); the default is a
+//! smaller one for 42×42 frames on a CPU (docs/games/README.md).
+//!
+//! **RADIAL-DQN** (Oikarinen et al. 2021, its public code), with `radial` set: the loss is
+//! κ·L_std + (1 − κ)·L_adv, where with IBP bounds [lo, hi] of Q over the L∞ ball of radius ε_t
+//! around s (clipped to the pixel range [0, 1]), the batch's action a_t, and
+//! q_diff(a) = max(0, Q(s, a_t) − Q(s, a)) (no gradient),
+//! L_adv = mean_batch Σ_a q_diff(a) · max(0, hi(a) − lo(a_t) + q_diff(a)/2): the loss is large
+//! where an action worse than a_t could, under attack, look better than it. ε_t ramps linearly
+//! from 0 to `eps` after `start_fraction` of the steps, over `ramp_fraction` of them (RADIAL
+//! trains a standard DQN first and then fine-tunes robustly, ramping ε over 4M frames; the
+//! fractions scale that to a budget). The standard term is this DQN's Huber loss; RADIAL's code
+//! uses min(δ², |δ|), which differs by at most a factor 2 in scale.
 use crate::error::{AlgoError, Result};
-use crate::nn::dense::{self, Adam, Dense, Tape};
-use crate::nn::{Activation, MlpConfig, device};
+use crate::nn::conv::{ConvNet, ConvSpec, ConvTape};
+use crate::nn::dense::{self, Adam};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 use serl_envs::{Action, Env, Obs, Space};
+
+/// The Nature CNN's convolutions (32@8s4 → 64@4s2 → 64@3s1), followed by a 512-unit layer.
+pub const NATURE_CNN: [ConvSpec; 3] = [
+    ConvSpec {
+        channels: 32,
+        kernel: 8,
+        stride: 4,
+    },
+    ConvSpec {
+        channels: 64,
+        kernel: 4,
+        stride: 2,
+    },
+    ConvSpec {
+        channels: 64,
+        kernel: 3,
+        stride: 1,
+    },
+];
 
 /// DQN's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -37,9 +69,13 @@ pub struct DqnConfig {
     pub eps_start: f64,
     pub eps_end: f64,
     pub eps_fraction: f64,
+    /// Convolutions before the fully connected layers (empty: an MLP).
+    pub conv: Vec<ConvSpec>,
     pub hidden: Vec<usize>,
     pub dueling: bool,
     pub double: bool,
+    /// RADIAL-DQN's robust loss (None: plain DQN).
+    pub radial: Option<RadialConfig>,
     pub seed: u64,
 }
 
@@ -57,17 +93,72 @@ impl Default for DqnConfig {
             eps_start: 1.0,
             eps_end: 0.01,
             eps_fraction: 0.1,
-            hidden: vec![256, 256],
+            conv: vec![
+                ConvSpec {
+                    channels: 16,
+                    kernel: 4,
+                    stride: 2,
+                },
+                ConvSpec {
+                    channels: 32,
+                    kernel: 3,
+                    stride: 2,
+                },
+            ],
+            hidden: vec![256],
             dueling: true,
             double: true,
+            radial: None,
             seed: 0,
         }
     }
 }
 
+/// RADIAL-DQN's robust term (module doc).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RadialConfig {
+    /// Weight of the standard loss: κ·L_std + (1 − κ)·L_adv (RADIAL: 0.8).
+    pub kappa: f32,
+    /// The attack radius ε reached at the end of the ramp, in pixel units / 255 (the paper's
+    /// Table 3 Atari ε: 3/255).
+    pub eps: f32,
+    /// Share of the steps trained as plain DQN before the robust term starts.
+    pub start_fraction: f64,
+    /// Share of the steps over which ε ramps from 0 to `eps`.
+    pub ramp_fraction: f64,
+}
+
+impl Default for RadialConfig {
+    fn default() -> Self {
+        Self {
+            kappa: 0.8,
+            eps: 3.0 / 255.0,
+            start_fraction: 0.5,
+            ramp_fraction: 0.25,
+        }
+    }
+}
+
+impl RadialConfig {
+    /// ε at `step` of `total` (0 before the robust phase).
+    pub fn eps_at(&self, step: usize, total: usize) -> f32 {
+        let t = step as f64 / total.max(1) as f64 - self.start_fraction;
+        if t < 0.0 {
+            return 0.0;
+        }
+        let ramp = if self.ramp_fraction > 0.0 {
+            (t / self.ramp_fraction).min(1.0)
+        } else {
+            1.0
+        };
+        self.eps * ramp as f32
+    }
+}
+
 /// A trained Q-network: acts greedily.
 pub struct DqnPolicy {
-    pub net: Dense,
+    pub net: ConvNet,
     pub actions: usize,
     pub dueling: bool,
 }
@@ -90,6 +181,58 @@ impl DqnPolicy {
         }
         Ok(argmax(&self.q_values(&x, 1)))
     }
+    /// Q from the network's output rows (the dueling combine when dueling).
+    pub fn q_of(&self, out: &[f32]) -> Vec<f32> {
+        combine(out, self.actions, self.dueling)
+    }
+    /// ∂L/∂output from ∂L/∂Q.
+    pub fn q_grad_to_output(&self, dq: &[f32]) -> Vec<f32> {
+        uncombine(dq, self.actions, self.dueling)
+    }
+    /// Writes the Q-network to `dir` (net.json, weights.bin) with `meta` beside the actions.
+    pub fn save(&self, dir: &std::path::Path, mut meta: serde_json::Value) -> Result<()> {
+        meta["algo"] = "dqn".into();
+        meta["actions"] = self.actions.into();
+        meta["dueling"] = self.dueling.into();
+        self.net.save(dir, meta)
+    }
+    /// Reads a policy [`DqnPolicy::save`] wrote, with its meta.
+    pub fn load(dir: &std::path::Path) -> Result<(DqnPolicy, serde_json::Value)> {
+        let (net, meta) = ConvNet::load(dir)?;
+        let actions = meta["actions"].as_u64().unwrap_or(0) as usize;
+        let dueling = meta["dueling"].as_bool().unwrap_or(false);
+        let want = if dueling { actions + 1 } else { actions };
+        if actions == 0 || net.output_size() != want {
+            return Err(AlgoError::Checkpoint {
+                path: dir.display().to_string(),
+                message: format!(
+                    "{actions} actions (dueling {dueling}) do not match the network's {} outputs",
+                    net.output_size()
+                ),
+            });
+        }
+        Ok((
+            DqnPolicy {
+                net,
+                actions,
+                dueling,
+            },
+            meta,
+        ))
+    }
+}
+
+/// The dueling combine Q = V + A − mean(A) as a `[1 + a, a]` matrix (for IBP, folded into the
+/// last layer).
+pub fn dueling_matrix(a: usize) -> Vec<f32> {
+    let mut c = vec![0f32; (1 + a) * a];
+    for q in 0..a {
+        c[q] = 1.0;
+        for b in 0..a {
+            c[(1 + b) * a + q] = if b == q { 1.0 } else { 0.0 } - 1.0 / a as f32;
+        }
+    }
+    c
 }
 
 /// Q from the network's output rows: itself, or V + A − mean(A) when dueling.
@@ -118,6 +261,11 @@ fn uncombine(dq: &[f32], a: usize, dueling: bool) -> Vec<f32> {
         .collect()
 }
 
+/// The index of the largest value (the first of ties).
+pub fn argmax_of(v: &[f32]) -> usize {
+    argmax(v)
+}
+
 fn argmax(v: &[f32]) -> usize {
     (0..v.len()).fold(0, |k, i| if v[i] > v[k] { i } else { k })
 }
@@ -127,6 +275,11 @@ fn image_bytes(obs: &Obs) -> Result<&[u8]> {
     obs.as_image()
         .map(|i| i.data.as_slice())
         .ok_or_else(|| AlgoError::Invalid("DQN needs image observations".into()))
+}
+
+/// An image observation as the network's input: bytes / 255.
+pub fn scaled_frame(obs: &Obs) -> Result<Vec<f32>> {
+    scaled(obs)
 }
 
 fn scaled(obs: &Obs) -> Result<Vec<f32>> {
@@ -203,12 +356,13 @@ pub struct DqnLogRow {
     pub episodic_return: Option<f64>,
 }
 
-fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<(usize, usize)> {
+/// The frame's (H, W, C) and the number of actions; bad settings refused before any step.
+fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<((usize, usize, usize), usize)> {
     let Space::Discrete(d) = env.action_space() else {
         return Err(AlgoError::Invalid("DQN needs discrete actions".into()));
     };
-    let dim = match env.observation_space() {
-        Space::Box(b) if b.shape.len() == 3 => b.shape.iter().product(),
+    let shape = match env.observation_space() {
+        Space::Box(b) if b.shape.len() == 3 => (b.shape[0], b.shape[1], b.shape[2]),
         _ => return Err(AlgoError::Invalid("DQN needs image observations".into())),
     };
     if cfg.batch_size == 0 || cfg.train_freq == 0 || cfg.target_update == 0 || cfg.buffer_size < 2 {
@@ -216,20 +370,39 @@ fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<(usize, usize)> {
             "DQN: batch_size, train_freq and target_update ≥ 1, buffer_size ≥ 2".into(),
         ));
     }
-    Ok((dim, d.n))
+    if let Some(r) = &cfg.radial {
+        let unit = |x: f64| (0.0..=1.0).contains(&x);
+        if !unit(r.kappa as f64)
+            || !(r.eps >= 0.0)
+            || !unit(r.start_fraction)
+            || !unit(r.ramp_fraction)
+        {
+            return Err(AlgoError::Invalid(format!(
+                "RADIAL-DQN: kappa, start_fraction and ramp_fraction in [0, 1], eps ≥ 0 (got {r:?})"
+            )));
+        }
+    }
+    Ok((shape, d.n))
 }
 
 /// The learner: online and target networks with Adam.
 struct Learner {
-    q: Dense,
-    target: Dense,
-    grads: Dense,
+    q: ConvNet,
+    target: ConvNet,
+    grads: ConvNet,
     adam: Adam,
-    tape: Tape,
+    tape: ConvTape,
 }
 
-/// One minibatch update; returns the mean Huber loss.
-fn update(l: &mut Learner, rb: &Replay, cfg: &DqnConfig, a: usize, rng: &mut StdRng) -> f32 {
+/// One minibatch update at radius `eps` (RADIAL's term when > 0); returns the loss.
+fn update(
+    l: &mut Learner,
+    rb: &Replay,
+    cfg: &DqnConfig,
+    a: usize,
+    eps: f32,
+    rng: &mut StdRng,
+) -> f32 {
     let (bs, dim) = (cfg.batch_size, rb.dim);
     let idx: Vec<usize> = (0..bs).map(|_| rb.sample(rng)).collect();
     let scale = |rows: Vec<&[u8]>| -> Vec<f32> {
@@ -251,6 +424,10 @@ fn update(l: &mut Learner, rb: &Replay, cfg: &DqnConfig, a: usize, rng: &mut Std
     };
     l.q.forward_tape(&s, bs, &mut l.tape);
     let q = combine(l.tape.output(), a, cfg.dueling);
+    let kappa = match (&cfg.radial, eps > 0.0) {
+        (Some(r), true) => r.kappa,
+        _ => 1.0,
+    };
     let (mut dq, mut loss) = (vec![0f32; bs * a], 0f32);
     for (k, &i) in idx.iter().enumerate() {
         let next = argmax(&q2o[k * a..(k + 1) * a]);
@@ -266,13 +443,54 @@ fn update(l: &mut Learner, rb: &Replay, cfg: &DqnConfig, a: usize, rng: &mut Std
         } else {
             d.abs() - 0.5
         };
-        dq[k * a + rb.actions[i]] = d.clamp(-1.0, 1.0) / bs as f32;
+        dq[k * a + rb.actions[i]] = kappa * d.clamp(-1.0, 1.0) / bs as f32;
     }
+    let mut loss = kappa * loss / bs as f32;
     let dout = uncombine(&dq, a, cfg.dueling);
     l.q.backward(&l.tape, &dout, Some(&mut l.grads), false);
-    l.adam.step(cfg.learning_rate, &mut l.q, &l.grads);
-    dense::zero(&mut l.grads);
-    loss / bs as f32
+    if kappa < 1.0 {
+        let actions: Vec<usize> = idx.iter().map(|&i| rb.actions[i]).collect();
+        loss += radial_term(l, &s, &q, &actions, (a, cfg.dueling), eps, 1.0 - kappa);
+    }
+    l.adam
+        .step_params(cfg.learning_rate, l.q.params_mut(), l.grads.params());
+    l.grads
+        .params_mut()
+        .for_each(|g| g.iter_mut().for_each(|v| *v = 0.0));
+    loss
+}
+
+/// RADIAL's L_adv (module doc) on the batch `s` with its Q values and actions, weighted by `w`:
+/// adds its gradient into the learner's and returns w·L_adv.
+fn radial_term(
+    l: &mut Learner,
+    s: &[f32],
+    q: &[f32],
+    actions: &[usize],
+    (a, dueling): (usize, bool),
+    eps: f32,
+    w: f32,
+) -> f32 {
+    let bs = actions.len();
+    let lo: Vec<f32> = s.iter().map(|v| (v - eps).max(0.0)).collect();
+    let hi: Vec<f32> = s.iter().map(|v| (v + eps).min(1.0)).collect();
+    let c = dueling.then(|| dueling_matrix(a));
+    let tape = l.q.ibp_tape(&lo, &hi, bs, c.as_deref().map(|c| (c, a)));
+    let (bl, bh) = tape.bounds();
+    let (mut dlo, mut dhi, mut adv) = (vec![0f32; bs * a], vec![0f32; bs * a], 0f32);
+    for (k, &at) in actions.iter().enumerate() {
+        for b in (0..a).filter(|&b| b != at) {
+            let qd = (q[k * a + at] - q[k * a + b]).max(0.0);
+            let overlap = bh[k * a + b] - bl[k * a + at] + 0.5 * qd;
+            if overlap > 0.0 && qd > 0.0 {
+                adv += qd * overlap;
+                dhi[k * a + b] += w * qd / bs as f32;
+                dlo[k * a + at] -= w * qd / bs as f32;
+            }
+        }
+    }
+    l.q.ibp_backward(&tape, &dlo, &dhi, &mut l.grads);
+    w * adv / bs as f32
 }
 
 /// Trains DQN in `env` (image observations, discrete actions) for `cfg.total_steps` steps;
@@ -282,20 +500,17 @@ pub fn train(
     cfg: &DqnConfig,
     on_log: &mut dyn FnMut(&DqnLogRow),
 ) -> Result<DqnPolicy> {
-    let (dim, a) = check(env, cfg)?;
+    let (shape, a) = check(env, cfg)?;
+    let dim = shape.0 * shape.1 * shape.2;
     let _ftz = dense::FlushSubnormals::new();
     let mut rng = StdRng::seed_from_u64(cfg.seed);
     let outputs = if cfg.dueling { a + 1 } else { a };
-    let sizes = std::iter::once(dim)
-        .chain(cfg.hidden.iter().copied())
-        .chain(std::iter::once(outputs))
-        .collect();
-    let q = Dense::from_mlp(&MlpConfig::new(sizes, Activation::Relu).init(&device(), &mut rng));
+    let q = ConvNet::new(shape, &cfg.conv, &cfg.hidden, outputs, rng.random())?;
     let mut l = Learner {
         target: q.clone(),
         grads: q.zeros_like(),
-        adam: Adam::new(&q),
-        tape: Tape::default(),
+        adam: Adam::for_params(q.params()),
+        tape: ConvTape::default(),
         q,
     };
     let mut rb = Replay::new(dim, cfg.buffer_size);
@@ -333,7 +548,11 @@ pub fn train(
             s.obs
         };
         if step >= cfg.learning_starts && step % cfg.train_freq == 0 && rb.len > 1 {
-            loss = update(&mut l, &rb, cfg, a, &mut rng);
+            let eps = cfg
+                .radial
+                .as_ref()
+                .map_or(0.0, |r| r.eps_at(step, cfg.total_steps));
+            loss = update(&mut l, &rb, cfg, a, eps, &mut rng);
         }
         if step % cfg.target_update == 0 {
             l.target = l.q.clone();
@@ -435,6 +654,7 @@ mod tests {
             buffer_size: 2000,
             target_update: 200,
             learning_rate: 1e-3,
+            conv: vec![],
             hidden: vec![16],
             gamma: 0.5,
             ..DqnConfig::default()
@@ -481,5 +701,57 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    fn lit(good: usize) -> Vec<f32> {
+        let mut x = vec![0f32; 2];
+        x[good] = 1.0;
+        x
+    }
+
+    /// RADIAL-DQN learns the bandit with a margin certified by IBP over the ε-ball: the lit
+    /// action's lower bound is above the other's upper bound; ε follows its schedule.
+    #[test]
+    fn radial_dqn_certifies_its_greedy_action() {
+        let r = RadialConfig {
+            eps: 0.1,
+            start_fraction: 0.2,
+            ramp_fraction: 0.3,
+            ..RadialConfig::default()
+        };
+        assert_eq!(r.eps_at(100, 1000), 0.0);
+        assert!((r.eps_at(350, 1000) - 0.05).abs() < 1e-6);
+        assert_eq!(r.eps_at(900, 1000), 0.1);
+        let cfg = DqnConfig {
+            total_steps: 4000,
+            learning_starts: 200,
+            buffer_size: 2000,
+            target_update: 200,
+            learning_rate: 1e-3,
+            conv: vec![],
+            hidden: vec![16],
+            gamma: 0.5,
+            radial: Some(r),
+            ..DqnConfig::default()
+        };
+        let p = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
+        let c = dueling_matrix(2);
+        for good in 0..2 {
+            let x = lit(good);
+            let lo: Vec<f32> = x.iter().map(|v| (v - 0.1f32).max(0.0)).collect();
+            let hi: Vec<f32> = x.iter().map(|v| (v + 0.1f32).min(1.0)).collect();
+            let t = p.net.ibp_tape(&lo, &hi, 1, Some((&c, 2)));
+            let (bl, bh) = t.bounds();
+            assert!(bl[good] > bh[1 - good], "lit {good}: {bl:?} {bh:?}");
+        }
+        let bad = DqnConfig {
+            radial: Some(RadialConfig {
+                kappa: 1.5,
+                ..RadialConfig::default()
+            }),
+            ..cfg
+        };
+        let e = train(&mut Lights::new(), &bad, &mut |_| {}).err().unwrap();
+        assert!(e.to_string().contains("RADIAL-DQN"), "{e}");
     }
 }

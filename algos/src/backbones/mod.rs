@@ -10,6 +10,8 @@
 //! - [`ppo_log`]: PPO's per-iteration log row (`metrics.csv`, checkpoints);
 //! - [`ppo_loss`]: PPO's minibatch loss and its hand-written gradient (plain buffers);
 //! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021);
+//! - [`dqn`]: DQN (dueling, double) on frames with RADIAL-DQN's robust loss as a setting;
+//! - [`pixel_attack`]: the PGD attack on a Q-network's greedy action and the attacked return;
 //! - [`behaviour_cloning`]: a deterministic tanh actor fitted to target actions (FPT's cloning);
 //! - [`train_checkpoint`]: bit-exact resume of interrupted runs: the folder layout, atomic saves and
 //!   the action record, and the [`train_checkpoint::Checkpointable`] trait a trainer implements
@@ -23,6 +25,7 @@
 //! checkpoint folder, backbone choice) is [`crate::pi0`].
 pub mod behaviour_cloning;
 pub mod dqn;
+pub mod pixel_attack;
 pub mod ppo;
 pub mod ppo_hooks;
 pub mod ppo_log;

@@ -47,7 +47,7 @@ impl Tape {
 /// `dst = [dst +] A·B` for row-major `A` `[m, k]` and `B` `[k, n]` given by (data, row stride,
 /// column stride), so that transposes are strides; `dst` is row-major `[m, n]`. One thread.
 #[allow(clippy::too_many_arguments)]
-fn matmul(
+pub(crate) fn matmul(
     m: usize,
     n: usize,
     k: usize,

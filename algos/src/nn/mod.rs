@@ -2,6 +2,8 @@
 //! state evolution, so every size is a value, never a type.
 //!
 //! - [`mlp`]: the MLP builder (sizes, activation, orthogonal or default init, output gain);
+//! - [`conv`]: convolutional Q-networks on plain buffers, with IBP and its backward pass (DQN,
+//!   RADIAL-DQN);
 //! - [`dense`]: the same networks on plain buffers with hand-written backpropagation (hot loops);
 //! - [`ibp`]: interval bound propagation through Linear/ReLU/Tanh layers (Gowal et al. 2018), used
 //!   by Wocar-PPO and RADIAL;
@@ -9,6 +11,7 @@
 //! - [`optim_state`]: save/load of optimiser states (burn records, and the plain-buffer engine's
 //!   Adam, behind a versioned header).
 pub mod checkpoint;
+pub mod conv;
 pub mod dense;
 pub mod ibp;
 pub mod mlp;

@@ -1,0 +1,815 @@
+//! Convolutional Q-networks on plain `f32` buffers with hand-written backpropagation, and interval
+//! bound propagation (IBP) through them with its own backward pass — the network of DQN on
+//! frames and of RADIAL-DQN's robust loss (Oikarinen et al. 2021, with the Nature CNN of Mnih et
+//! al. 2015 as the paper-size choice: 32@8s4 → 64@4s2 → 64@3s1 → 512).
+//!
+//! Layout: channel-last `[H, W, C]`, as the envs' images are (stacked frames are channels), so
+//! that a convolution is `im2col` (one row per output position,
+//! the `k·k·C` inputs it sees) followed by the matrix product `cols · W + b`, `W` row-major
+//! `[k·k·C, out]` — the layout of a fully connected layer, so both kinds of layer share one
+//! forward, backward and IBP loop. Valid padding; ReLU after every layer but the last.
+//!
+//! IBP (Gowal et al. 2018, Eq. 6): a layer maps the box's centre μ and radius r to μ·W + b and
+//! r·|W|, ReLU maps the bounds elementwise; the backward pass of the bounds (for a loss on them,
+//! as RADIAL's) is ∂μ_in = ∂μ_out·Wᵀ, ∂r_in = ∂r_out·|W|ᵀ, ∂W = μᵀ·∂μ_out + sign(W) ⊙ (rᵀ·∂r_out)
+//! with ∂μ_out = ∂lo + ∂hi and ∂r_out = ∂hi − ∂lo. A fixed linear map after the last layer (the
+//! dueling head's Q = V + A − mean A) is folded into that layer's weights before bounding, which
+//! gives tighter bounds than bounding V and A apart.
+use super::dense::matmul;
+use crate::error::{AlgoError, Result, io};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One convolution: output channels, kernel size and stride (square).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ConvSpec {
+    pub channels: usize,
+    pub kernel: usize,
+    pub stride: usize,
+}
+
+/// A convolution's geometry on its (channel-last) input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Geom {
+    pub h: usize,
+    pub w: usize,
+    pub c: usize,
+    pub k: usize,
+    pub s: usize,
+    pub oh: usize,
+    pub ow: usize,
+}
+
+impl Geom {
+    fn positions(&self) -> usize {
+        self.oh * self.ow
+    }
+    fn cols(&self) -> usize {
+        self.k * self.k * self.c
+    }
+}
+
+/// One layer: a convolution (`geom`) or fully connected (`None`); `w` is `[inputs, out]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Layer {
+    pub geom: Option<Geom>,
+    pub inputs: usize,
+    pub out: usize,
+    pub w: Vec<f32>,
+    pub b: Vec<f32>,
+}
+
+/// Convolutions then fully connected layers, ReLU between them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ConvNet {
+    /// The observation's shape, channel-last `(H, W, C)`.
+    pub input: (usize, usize, usize),
+    pub layers: Vec<Layer>,
+}
+
+/// What a forward pass keeps for the backward pass: each layer's input matrix and output.
+#[derive(Default, Debug, Clone)]
+pub struct ConvTape {
+    rows: usize,
+    cols: Vec<Vec<f32>>,
+    outs: Vec<Vec<f32>>,
+}
+
+impl ConvTape {
+    /// The network's output, `[rows, out]`.
+    pub fn output(&self) -> &[f32] {
+        self.outs.last().map_or(&[], |v| v.as_slice())
+    }
+}
+
+/// What an IBP pass keeps: per layer the centre and radius input matrices and the pre-ReLU bounds.
+#[derive(Default, Debug, Clone)]
+pub struct IbpTape {
+    rows: usize,
+    mu: Vec<Vec<f32>>,
+    rad: Vec<Vec<f32>>,
+    pre: Vec<(Vec<f32>, Vec<f32>)>,
+    combine: Option<(Vec<f32>, usize)>,
+}
+
+impl IbpTape {
+    /// Lower and upper bounds of the (combined) output, `[rows, q]` each.
+    pub fn bounds(&self) -> (&[f32], &[f32]) {
+        let (lo, hi) = self.pre.last().expect("an IBP pass");
+        (lo, hi)
+    }
+}
+
+impl ConvNet {
+    /// A network on `[H, W, C]` inputs: `convs`, then fully connected `hidden` widths, then
+    /// `outputs`; PyTorch's default initialisation (weights and biases U(±1/√fan_in)).
+    pub fn new(
+        input: (usize, usize, usize),
+        convs: &[ConvSpec],
+        hidden: &[usize],
+        outputs: usize,
+        seed: u64,
+    ) -> Result<ConvNet> {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let (mut h, mut w, c) = input;
+        let mut ch = c;
+        let mut layers = Vec::new();
+        for (i, s) in convs.iter().enumerate() {
+            if s.kernel == 0 || s.stride == 0 || s.channels == 0 || s.kernel > h || s.kernel > w {
+                return Err(AlgoError::Invalid(format!(
+                    "conv layer {i} ({}@{}s{}) does not fit its {h}×{w}×{ch} input",
+                    s.channels, s.kernel, s.stride
+                )));
+            }
+            let (oh, ow) = ((h - s.kernel) / s.stride + 1, (w - s.kernel) / s.stride + 1);
+            let g = Geom {
+                h,
+                w,
+                c: ch,
+                k: s.kernel,
+                s: s.stride,
+                oh,
+                ow,
+            };
+            layers.push(Layer::init(Some(g), g.cols(), s.channels, &mut rng));
+            (h, w, ch) = (oh, ow, s.channels);
+        }
+        let mut width = h * w * ch;
+        for &n in hidden.iter().chain(std::iter::once(&outputs)) {
+            if n == 0 {
+                return Err(AlgoError::Invalid("a layer of width 0".into()));
+            }
+            layers.push(Layer::init(None, width, n, &mut rng));
+            width = n;
+        }
+        Ok(ConvNet { input, layers })
+    }
+
+    pub fn input_size(&self) -> usize {
+        self.input.0 * self.input.1 * self.input.2
+    }
+
+    pub fn output_size(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.out)
+    }
+
+    /// Gradients of the same shapes, all zero.
+    pub fn zeros_like(&self) -> ConvNet {
+        let mut z = self.clone();
+        z.params_mut()
+            .for_each(|p| p.iter_mut().for_each(|v| *v = 0.0));
+        z
+    }
+
+    pub fn params(&self) -> impl Iterator<Item = &Vec<f32>> {
+        self.layers.iter().flat_map(|l| [&l.w, &l.b])
+    }
+
+    pub fn params_mut(&mut self) -> impl Iterator<Item = &mut Vec<f32>> {
+        self.layers.iter_mut().flat_map(|l| [&mut l.w, &mut l.b])
+    }
+
+    fn check_input(&self, x: &[f32], rows: usize) {
+        assert_eq!(x.len(), rows * self.input_size(), "ConvNet: input size");
+    }
+
+    /// Forward pass on `rows` inputs (`[rows, H·W·C]`), recording into `tape`.
+    pub fn forward_tape(&self, x: &[f32], rows: usize, tape: &mut ConvTape) {
+        let n = self.layers.len();
+        tape.rows = rows;
+        tape.cols.resize_with(n, Vec::new);
+        tape.outs.resize_with(n, Vec::new);
+        self.check_input(x, rows);
+        let mut input = x.to_vec();
+        for (k, l) in self.layers.iter().enumerate() {
+            let cols = l.columns(&input, rows);
+            let r = l.rows(rows);
+            let mut z = vec![0f32; r * l.out];
+            l.affine(&cols, r, &l.w, Some(&l.b), &mut z);
+            if k + 1 < n {
+                z.iter_mut().for_each(|v| *v = v.max(0.0));
+            }
+            tape.cols[k] = cols;
+            input = z.clone();
+            tape.outs[k] = z;
+        }
+    }
+
+    /// The output of `rows` inputs.
+    pub fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
+        let mut tape = ConvTape::default();
+        self.forward_tape(x, rows, &mut tape);
+        tape.outs.pop().unwrap_or_default()
+    }
+
+    /// Backward pass of the pass in `tape`, given ∂L/∂y: adds the parameter gradients into
+    /// `grads` when given, and returns ∂L/∂x (`[rows, H·W·C]`) when `input_grad` is set (an
+    /// attack on the input needs no parameter gradients).
+    pub fn backward(
+        &self,
+        tape: &ConvTape,
+        dy: &[f32],
+        mut grads: Option<&mut ConvNet>,
+        input_grad: bool,
+    ) -> Option<Vec<f32>> {
+        let rows = tape.rows;
+        assert_eq!(dy.len(), rows * self.output_size(), "ConvNet: dy size");
+        let mut dz = dy.to_vec();
+        for k in (0..self.layers.len()).rev() {
+            let l = &self.layers[k];
+            let r = l.rows(rows);
+            if let Some(g) = grads.as_deref_mut() {
+                let g = &mut g.layers[k];
+                let cols = (&tape.cols[k][..], 1, l.inputs);
+                matmul(l.inputs, l.out, r, &mut g.w, true, cols, (&dz, l.out, 1));
+                col_sums(&dz, l.out, &mut g.b);
+            }
+            if k == 0 && !input_grad {
+                return None;
+            }
+            let mut dx = l.input_grad(&dz, r, &l.w, rows);
+            if k > 0 {
+                let mask = &tape.outs[k - 1];
+                dx.iter_mut()
+                    .zip(mask)
+                    .for_each(|(d, h)| *d *= relu_slope(*h));
+            }
+            dz = dx;
+        }
+        Some(dz)
+    }
+
+    /// IBP bounds of the output over the boxes `[lo, hi]` (`[rows, H·W·C]` each),
+    /// with `combine` (`[out, q]`, row-major) folded into the last layer when given.
+    pub fn ibp_tape(
+        &self,
+        lo: &[f32],
+        hi: &[f32],
+        rows: usize,
+        combine: Option<(&[f32], usize)>,
+    ) -> IbpTape {
+        let n = self.layers.len();
+        let mut tape = IbpTape {
+            rows,
+            combine: combine.map(|(c, q)| (c.to_vec(), q)),
+            ..Default::default()
+        };
+        self.check_input(lo, rows);
+        self.check_input(hi, rows);
+        let (mut l_in, mut h_in) = (lo.to_vec(), hi.to_vec());
+        for (k, layer) in self.layers.iter().enumerate() {
+            let mu: Vec<f32> = l_in.iter().zip(&h_in).map(|(a, b)| 0.5 * (a + b)).collect();
+            let rad: Vec<f32> = l_in.iter().zip(&h_in).map(|(a, b)| 0.5 * (b - a)).collect();
+            let (cm, cr) = (layer.columns(&mu, rows), layer.columns(&rad, rows));
+            let (w, b, out) = match (&tape.combine, k + 1 == n) {
+                (Some((c, q)), true) => (
+                    fold(&layer.w, layer.inputs, layer.out, c, *q),
+                    fold(&layer.b, 1, layer.out, c, *q),
+                    *q,
+                ),
+                _ => (layer.w.clone(), layer.b.clone(), layer.out),
+            };
+            let r = layer.rows(rows);
+            let (mut zm, mut zr) = (vec![0f32; r * out], vec![0f32; r * out]);
+            let aw: Vec<f32> = w.iter().map(|v| v.abs()).collect();
+            affine_with(&cm, r, layer.inputs, out, &w, Some(&b), &mut zm);
+            affine_with(&cr, r, layer.inputs, out, &aw, None, &mut zr);
+            let pre_lo: Vec<f32> = zm.iter().zip(&zr).map(|(m, d)| m - d).collect();
+            let pre_hi: Vec<f32> = zm.iter().zip(&zr).map(|(m, d)| m + d).collect();
+            (l_in, h_in) = if k + 1 < n {
+                (
+                    pre_lo.iter().map(|v| v.max(0.0)).collect(),
+                    pre_hi.iter().map(|v| v.max(0.0)).collect(),
+                )
+            } else {
+                (Vec::new(), Vec::new())
+            };
+            tape.mu.push(cm);
+            tape.rad.push(cr);
+            tape.pre.push((pre_lo, pre_hi));
+        }
+        tape
+    }
+
+    /// Adds into `grads` the parameter gradients of a loss on the bounds of `tape`, given
+    /// ∂L/∂lo and ∂L/∂hi of its output.
+    pub fn ibp_backward(&self, tape: &IbpTape, dlo: &[f32], dhi: &[f32], grads: &mut ConvNet) {
+        let (rows, n) = (tape.rows, self.layers.len());
+        let (mut dlo, mut dhi) = (dlo.to_vec(), dhi.to_vec());
+        for k in (0..n).rev() {
+            let l = &self.layers[k];
+            if k + 1 < n {
+                let (plo, phi) = &tape.pre[k];
+                dlo.iter_mut()
+                    .zip(plo)
+                    .for_each(|(d, v)| *d *= relu_slope(*v));
+                dhi.iter_mut()
+                    .zip(phi)
+                    .for_each(|(d, v)| *d *= relu_slope(*v));
+            }
+            let dm: Vec<f32> = dlo.iter().zip(&dhi).map(|(a, b)| a + b).collect();
+            let dr: Vec<f32> = dlo.iter().zip(&dhi).map(|(a, b)| b - a).collect();
+            let (w, out) = match (&tape.combine, k + 1 == n) {
+                (Some((c, q)), true) => (fold(&l.w, l.inputs, l.out, c, *q), *q),
+                _ => (l.w.clone(), l.out),
+            };
+            let r = l.rows(rows);
+            let mut gw = vec![0f32; l.inputs * out];
+            matmul(
+                l.inputs,
+                out,
+                r,
+                &mut gw,
+                false,
+                (&tape.mu[k], 1, l.inputs),
+                (&dm, out, 1),
+            );
+            let mut gr = vec![0f32; l.inputs * out];
+            matmul(
+                l.inputs,
+                out,
+                r,
+                &mut gr,
+                false,
+                (&tape.rad[k], 1, l.inputs),
+                (&dr, out, 1),
+            );
+            gw.iter_mut()
+                .zip(&gr)
+                .zip(&w)
+                .for_each(|((g, d), wv)| *g += d * wv.signum() * (*wv != 0.0) as u8 as f32);
+            let mut gb = vec![0f32; out];
+            col_sums(&dm, out, &mut gb);
+            let g = &mut grads.layers[k];
+            match (&tape.combine, k + 1 == n) {
+                (Some((c, q)), true) => {
+                    unfold_add(&gw, l.inputs, l.out, c, *q, &mut g.w);
+                    unfold_add(&gb, 1, l.out, c, *q, &mut g.b);
+                }
+                _ => {
+                    g.w.iter_mut().zip(&gw).for_each(|(a, b)| *a += b);
+                    g.b.iter_mut().zip(&gb).for_each(|(a, b)| *a += b);
+                }
+            }
+            if k == 0 {
+                return;
+            }
+            let aw: Vec<f32> = w.iter().map(|v| v.abs()).collect();
+            let lw = Layer {
+                w: w.clone(),
+                out,
+                ..l.clone()
+            };
+            let dmu = lw.input_grad(&dm, r, &w, rows);
+            let drad = lw.input_grad(&dr, r, &aw, rows);
+            dlo = dmu.iter().zip(&drad).map(|(m, d)| 0.5 * (m - d)).collect();
+            dhi = dmu.iter().zip(&drad).map(|(m, d)| 0.5 * (m + d)).collect();
+        }
+    }
+}
+
+/// The saved network's format stamp (`net.json`; weights in `weights.bin`, f32 little-endian,
+/// each layer's `w` then `b`).
+pub const CONVNET_FORMAT: &str = "serl-bench/convnet/1";
+
+impl ConvNet {
+    /// Writes `dir/net.json` (shapes and `meta`) and `dir/weights.bin`.
+    pub fn save(&self, dir: &Path, meta: serde_json::Value) -> Result<()> {
+        std::fs::create_dir_all(dir).map_err(io(format!("creating {}", dir.display())))?;
+        let shapes: Vec<serde_json::Value> = self
+            .layers
+            .iter()
+            .map(|l| serde_json::json!({"geom": l.geom, "inputs": l.inputs, "out": l.out}))
+            .collect();
+        let head = serde_json::json!({"format": CONVNET_FORMAT, "input": self.input,
+            "layers": shapes, "meta": meta});
+        let text = serde_json::to_string_pretty(&head).expect("json");
+        std::fs::write(dir.join("net.json"), text).map_err(io("writing net.json"))?;
+        let bytes: Vec<u8> = self
+            .params()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        std::fs::write(dir.join("weights.bin"), bytes).map_err(io("writing weights.bin"))
+    }
+
+    /// Reads a network [`ConvNet::save`] wrote, with its `meta`.
+    pub fn load(dir: &Path) -> Result<(ConvNet, serde_json::Value)> {
+        let bad = |m: String| AlgoError::Checkpoint {
+            path: dir.display().to_string(),
+            message: m,
+        };
+        let text = std::fs::read_to_string(dir.join("net.json"))
+            .map_err(io(format!("reading {}/net.json", dir.display())))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("net.json: {e}")))?;
+        if v["format"] != CONVNET_FORMAT {
+            return Err(bad(format!(
+                "format {} is not {CONVNET_FORMAT}",
+                v["format"]
+            )));
+        }
+        let input = serde_json::from_value(v["input"].clone()).map_err(|e| bad(e.to_string()))?;
+        let shapes: Vec<Layer> = v["layers"]
+            .as_array()
+            .ok_or_else(|| bad("net.json has no layers".into()))?
+            .iter()
+            .map(|l| {
+                let (inputs, out) = (l["inputs"].as_u64(), l["out"].as_u64());
+                let (Some(inputs), Some(out)) = (inputs, out) else {
+                    return Err(bad("a layer without sizes".into()));
+                };
+                Ok(Layer {
+                    geom: serde_json::from_value(l["geom"].clone())
+                        .map_err(|e| bad(e.to_string()))?,
+                    inputs: inputs as usize,
+                    out: out as usize,
+                    w: vec![0.0; (inputs * out) as usize],
+                    b: vec![0.0; out as usize],
+                })
+            })
+            .collect::<Result<_>>()?;
+        let mut net = ConvNet {
+            input,
+            layers: shapes,
+        };
+        let bytes = std::fs::read(dir.join("weights.bin"))
+            .map_err(io(format!("reading {}/weights.bin", dir.display())))?;
+        let want: usize = net.params().map(|p| p.len() * 4).sum();
+        if bytes.len() != want {
+            return Err(bad(format!(
+                "weights.bin has {} bytes, the shapes need {want}",
+                bytes.len()
+            )));
+        }
+        let mut it = bytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
+        for p in net.params_mut() {
+            p.iter_mut().for_each(|v| *v = it.next().unwrap_or(0.0));
+        }
+        Ok((net, v["meta"].clone()))
+    }
+}
+
+impl Layer {
+    fn init(geom: Option<Geom>, inputs: usize, out: usize, rng: &mut StdRng) -> Layer {
+        let bound = 1.0 / (inputs as f32).sqrt();
+        let mut u =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-bound..bound)).collect() };
+        Layer {
+            geom,
+            inputs,
+            out,
+            w: u(inputs * out),
+            b: u(out),
+        }
+    }
+
+    /// Rows of this layer's input matrix for `batch` samples.
+    fn rows(&self, batch: usize) -> usize {
+        self.geom.map_or(batch, |g| batch * g.positions())
+    }
+
+    /// The input matrix `[rows, inputs]`: im2col of each sample, or the input itself.
+    fn columns(&self, x: &[f32], batch: usize) -> Vec<f32> {
+        let Some(g) = self.geom else {
+            return x.to_vec();
+        };
+        let per = g.h * g.w * g.c;
+        let mut cols = vec![0f32; batch * g.positions() * g.cols()];
+        for (src, dst) in x
+            .chunks_exact(per)
+            .zip(cols.chunks_exact_mut(g.positions() * g.cols()))
+        {
+            im2col(&g, src, dst);
+        }
+        cols
+    }
+
+    /// z = cols · w + b.
+    fn affine(&self, cols: &[f32], rows: usize, w: &[f32], b: Option<&[f32]>, z: &mut [f32]) {
+        affine_with(cols, rows, self.inputs, self.out, w, b, z)
+    }
+
+    /// ∂L/∂input (sample layout) from ∂L/∂z, through the weights `w`.
+    fn input_grad(&self, dz: &[f32], rows: usize, w: &[f32], batch: usize) -> Vec<f32> {
+        let mut dcols = vec![0f32; rows * self.inputs];
+        matmul(
+            rows,
+            self.inputs,
+            self.out,
+            &mut dcols,
+            false,
+            (dz, self.out, 1),
+            (w, 1, self.out),
+        );
+        let Some(g) = self.geom else {
+            return dcols;
+        };
+        let per = g.h * g.w * g.c;
+        let mut dx = vec![0f32; batch * per];
+        for (src, dst) in dcols
+            .chunks_exact(g.positions() * g.cols())
+            .zip(dx.chunks_exact_mut(per))
+        {
+            col2im_add(&g, src, dst);
+        }
+        dx
+    }
+}
+
+fn affine_with(
+    cols: &[f32],
+    rows: usize,
+    k: usize,
+    out: usize,
+    w: &[f32],
+    b: Option<&[f32]>,
+    z: &mut [f32],
+) {
+    matmul(rows, out, k, z, false, (cols, k, 1), (w, out, 1));
+    if let Some(b) = b {
+        for row in z.chunks_exact_mut(out) {
+            row.iter_mut().zip(b).for_each(|(v, bj)| *v += bj);
+        }
+    }
+}
+
+/// ReLU's slope at a value (its output, or its pre-activation): 1 where positive.
+fn relu_slope(v: f32) -> f32 {
+    if v > 0.0 { 1.0 } else { 0.0 }
+}
+
+fn col_sums(dz: &[f32], out: usize, acc: &mut [f32]) {
+    for row in dz.chunks_exact(out) {
+        acc.iter_mut().zip(row).for_each(|(a, d)| *a += d);
+    }
+}
+
+/// `m[rows, out] · c[out, q]`.
+fn fold(m: &[f32], rows: usize, out: usize, c: &[f32], q: usize) -> Vec<f32> {
+    let mut r = vec![0f32; rows * q];
+    matmul(rows, q, out, &mut r, false, (m, out, 1), (c, q, 1));
+    r
+}
+
+/// acc[rows, out] += g[rows, q] · cᵀ (the gradient through [`fold`]).
+fn unfold_add(g: &[f32], rows: usize, out: usize, c: &[f32], q: usize, acc: &mut [f32]) {
+    matmul(rows, out, q, acc, true, (g, q, 1), (c, 1, q));
+}
+
+/// One sample's `[H, W, C]` as `[positions, k·k·C]`: row (oy, ox) holds rows oy·s.. of the
+/// kernel window, each `k·C` contiguous values.
+fn im2col(g: &Geom, x: &[f32], cols: &mut [f32]) {
+    let (kc, kk) = (g.k * g.c, g.cols());
+    for oy in 0..g.oh {
+        for ox in 0..g.ow {
+            let p = oy * g.ow + ox;
+            for ky in 0..g.k {
+                let src = ((oy * g.s + ky) * g.w + ox * g.s) * g.c;
+                cols[p * kk + ky * kc..p * kk + (ky + 1) * kc].copy_from_slice(&x[src..src + kc]);
+            }
+        }
+    }
+}
+
+/// The transpose of [`im2col`]: adds each column entry back onto the input value it came from.
+fn col2im_add(g: &Geom, cols: &[f32], dx: &mut [f32]) {
+    let (kc, kk) = (g.k * g.c, g.cols());
+    for oy in 0..g.oh {
+        for ox in 0..g.ow {
+            let p = oy * g.ow + ox;
+            for ky in 0..g.k {
+                let dst = ((oy * g.s + ky) * g.w + ox * g.s) * g.c;
+                let src = &cols[p * kk + ky * kc..p * kk + (ky + 1) * kc];
+                dx[dst..dst + kc]
+                    .iter_mut()
+                    .zip(src)
+                    .for_each(|(d, s)| *d += s);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn net() -> ConvNet {
+        let convs = [
+            ConvSpec {
+                channels: 3,
+                kernel: 3,
+                stride: 2,
+            },
+            ConvSpec {
+                channels: 4,
+                kernel: 2,
+                stride: 1,
+            },
+        ];
+        ConvNet::new((9, 8, 2), &convs, &[5], 3, 7).unwrap()
+    }
+
+    fn input(n: usize, seed: u64) -> Vec<f32> {
+        let mut rng = StdRng::seed_from_u64(seed);
+        (0..n).map(|_| rng.random_range(0.0..1.0)).collect()
+    }
+
+    /// A direct convolution of one `[H, W, C]` sample, for comparison.
+    fn direct(x: &[f32], (_, w, c): (usize, usize, usize), l: &Layer) -> Vec<f32> {
+        let g = l.geom.unwrap();
+        let mut out = vec![0f32; g.positions() * l.out];
+        for oy in 0..g.oh {
+            for ox in 0..g.ow {
+                for o in 0..l.out {
+                    let mut s = l.b[o];
+                    for ky in 0..g.k {
+                        for kx in 0..g.k {
+                            for ch in 0..c {
+                                let v = x[((oy * g.s + ky) * w + ox * g.s + kx) * c + ch];
+                                s += v * l.w[((ky * g.k + kx) * c + ch) * l.out + o];
+                            }
+                        }
+                    }
+                    out[(oy * g.ow + ox) * l.out + o] = s.max(0.0);
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_first_convolution_is_a_direct_convolution() {
+        let n = net();
+        let x = input(n.input_size(), 1);
+        let mut tape = ConvTape::default();
+        n.forward_tape(&x, 1, &mut tape);
+        let want = direct(&x, n.input, &n.layers[0]);
+        for (a, b) in tape.outs[0].iter().zip(&want) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        assert_eq!(n.layers[1].geom.unwrap().oh, 3, "9 → 4 → 3 rows");
+        assert_eq!(n.output_size(), 3);
+    }
+
+    /// L = Σ c ⊙ y for fixed c; its gradient by finite differences in f64 over a few parameters.
+    #[test]
+    fn backward_matches_finite_differences() {
+        let mut n = net();
+        let rows = 2;
+        let x = input(rows * n.input_size(), 2);
+        let c = input(rows * n.output_size(), 3);
+        let loss = |n: &ConvNet| -> f64 {
+            n.forward(&x, rows)
+                .iter()
+                .zip(&c)
+                .map(|(y, c)| (*y as f64) * (*c as f64))
+                .sum()
+        };
+        let mut tape = ConvTape::default();
+        n.forward_tape(&x, rows, &mut tape);
+        let mut g = n.zeros_like();
+        n.backward(&tape, &c, Some(&mut g), false);
+        check_grads(&mut n, &g, &loss);
+    }
+
+    fn check_grads(n: &mut ConvNet, g: &ConvNet, loss: &dyn Fn(&ConvNet) -> f64) {
+        let h = 1e-2f32;
+        for layer in 0..n.layers.len() {
+            for idx in [0usize, 5, 11] {
+                let i = idx % n.layers[layer].w.len();
+                let keep = n.layers[layer].w[i];
+                n.layers[layer].w[i] = keep + h;
+                let up = loss(n);
+                n.layers[layer].w[i] = keep - h;
+                let down = loss(n);
+                n.layers[layer].w[i] = keep;
+                let fd = (up - down) / (2.0 * h as f64);
+                let an = g.layers[layer].w[i] as f64;
+                assert!(
+                    (fd - an).abs() < 2e-2 * (1.0 + an.abs()),
+                    "layer {layer} w[{i}]: {fd} vs {an}"
+                );
+            }
+        }
+    }
+
+    fn dueling(q: usize) -> Vec<f32> {
+        // [1 + q, q]: Q_a = V + A_a − mean(A).
+        let mut c = vec![0f32; (1 + q) * q];
+        for a in 0..q {
+            c[a] = 1.0;
+            for b in 0..q {
+                c[(1 + b) * q + a] = if a == b { 1.0 } else { 0.0 } - 1.0 / q as f32;
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn sampled_inputs_never_leave_the_bounds() {
+        let n = net();
+        let x = input(n.input_size(), 4);
+        let eps = 0.05f32;
+        let lo: Vec<f32> = x.iter().map(|v| v - eps).collect();
+        let hi: Vec<f32> = x.iter().map(|v| v + eps).collect();
+        let c = dueling(2);
+        for combine in [None, Some((c.as_slice(), 2))] {
+            let tape = n.ibp_tape(&lo, &hi, 1, combine);
+            let (bl, bh) = tape.bounds();
+            let mut rng = StdRng::seed_from_u64(5);
+            for _ in 0..300 {
+                let s: Vec<f32> = x.iter().map(|v| v + rng.random_range(-eps..=eps)).collect();
+                let y = n.forward(&s, 1);
+                let y = match combine {
+                    Some((c, q)) => fold(&y, 1, 3, c, q),
+                    None => y,
+                };
+                for ((v, l), h) in y.iter().zip(bl).zip(bh) {
+                    assert!(*v >= l - 1e-4 && *v <= h + 1e-4, "{v} outside [{l}, {h}]");
+                }
+            }
+        }
+        // A box of radius 0 bounds the output itself.
+        let tape = n.ibp_tape(&x, &x, 1, None);
+        let y = n.forward(&x, 1);
+        for ((v, l), h) in y.iter().zip(tape.bounds().0).zip(tape.bounds().1) {
+            assert!((v - l).abs() < 1e-5 && (v - h).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn ibp_backward_matches_finite_differences() {
+        let mut n = ConvNet::new(
+            (6, 6, 1),
+            &[ConvSpec {
+                channels: 2,
+                kernel: 3,
+                stride: 1,
+            }],
+            &[4],
+            3,
+            9,
+        )
+        .unwrap();
+        let rows = 2;
+        let x = input(rows * n.input_size(), 6);
+        let lo: Vec<f32> = x.iter().map(|v| v - 0.1).collect();
+        let hi: Vec<f32> = x.iter().map(|v| v + 0.1).collect();
+        let c = dueling(2);
+        let (cl, ch) = (input(rows * 2, 7), input(rows * 2, 8));
+        let loss = |n: &ConvNet| -> f64 {
+            let t = n.ibp_tape(&lo, &hi, rows, Some((&c, 2)));
+            let (bl, bh) = t.bounds();
+            let a: f64 = bl
+                .iter()
+                .zip(&cl)
+                .map(|(b, w)| (*b as f64) * (*w as f64))
+                .sum();
+            a + bh
+                .iter()
+                .zip(&ch)
+                .map(|(b, w)| (*b as f64) * (*w as f64))
+                .sum::<f64>()
+        };
+        let t = n.ibp_tape(&lo, &hi, rows, Some((&c, 2)));
+        let mut g = n.zeros_like();
+        n.ibp_backward(&t, &cl, &ch, &mut g);
+        check_grads(&mut n, &g, &loss);
+    }
+
+    #[test]
+    fn a_saved_network_loads_equal_and_a_truncated_one_is_refused() {
+        let n = net();
+        let dir = std::env::temp_dir().join(format!("serl-convnet-{}", std::process::id()));
+        n.save(&dir, serde_json::json!({"actions": 3})).unwrap();
+        let (m, meta) = ConvNet::load(&dir).unwrap();
+        assert_eq!(m, n);
+        assert_eq!(meta["actions"], 3);
+        let w = std::fs::read(dir.join("weights.bin")).unwrap();
+        std::fs::write(dir.join("weights.bin"), &w[..w.len() - 4]).unwrap();
+        let e = ConvNet::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("weights.bin has"), "{e}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_kernel_larger_than_its_input_is_refused() {
+        let e = ConvNet::new(
+            (4, 4, 1),
+            &[ConvSpec {
+                channels: 2,
+                kernel: 5,
+                stride: 1,
+            }],
+            &[],
+            2,
+            0,
+        );
+        assert!(e.unwrap_err().to_string().contains("does not fit"));
+    }
+}
