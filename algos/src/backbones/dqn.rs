@@ -392,6 +392,10 @@ struct Learner {
     grads: ConvNet,
     adam: Adam,
     tape: ConvTape,
+    /// The next observations' passes (target and online), buffers reused.
+    tape_next: ConvTape,
+    /// Acting's pass (one observation).
+    tape_act: ConvTape,
 }
 
 /// One minibatch update at radius `eps` (RADIAL's term when > 0); returns the loss.
@@ -416,9 +420,11 @@ fn update(
             .collect(),
     );
     let s2 = scale(idx.iter().map(|&i| rb.next_obs(i)).collect());
-    let q2t = combine(&l.target.forward(&s2, bs), a, cfg.dueling);
+    l.target.forward_tape(&s2, bs, &mut l.tape_next);
+    let q2t = combine(l.tape_next.output(), a, cfg.dueling);
     let q2o = if cfg.double {
-        combine(&l.q.forward(&s2, bs), a, cfg.dueling)
+        l.q.forward_tape(&s2, bs, &mut l.tape_next);
+        combine(l.tape_next.output(), a, cfg.dueling)
     } else {
         q2t.clone()
     };
@@ -511,6 +517,8 @@ pub fn train(
         grads: q.zeros_like(),
         adam: Adam::for_params(q.params()),
         tape: ConvTape::default(),
+        tape_next: ConvTape::default(),
+        tape_act: ConvTape::default(),
         q,
     };
     let mut rb = Replay::new(dim, cfg.buffer_size);
@@ -522,7 +530,8 @@ pub fn train(
         let action = if rng.random_bool(eps.clamp(0.0, 1.0)) {
             rng.random_range(0..a)
         } else {
-            argmax(&combine(&l.q.forward(&scaled(&obs)?, 1), a, cfg.dueling))
+            l.q.forward_tape(&scaled(&obs)?, 1, &mut l.tape_act);
+            argmax(&combine(l.tape_act.output(), a, cfg.dueling))
         };
         let s = env.step(&Action::Discrete(action))?;
         ret += s.reward;

@@ -178,26 +178,40 @@ impl ConvNet {
     /// Forward pass on `rows` inputs (`[rows, H·W·C]`), recording into `tape`.
     pub fn forward_tape(&self, x: &[f32], rows: usize, tape: &mut ConvTape) {
         let n = self.layers.len();
+        self.check_input(x, rows);
         tape.rows = rows;
         tape.cols.resize_with(n, Vec::new);
         tape.outs.resize_with(n, Vec::new);
-        self.check_input(x, rows);
-        let mut input = x.to_vec();
+        // The tape's buffers are reused from call to call (a learner's tape sees one batch size):
+        // resizing an allocated buffer neither allocates nor clears it.
         for (k, l) in self.layers.iter().enumerate() {
-            let cols = l.columns(&input, rows);
+            let (done, rest) = tape.outs.split_at_mut(k);
+            let input: &[f32] = if k == 0 { x } else { &done[k - 1] };
             let r = l.rows(rows);
-            let mut z = vec![0f32; r * l.out];
-            l.affine(&cols, r, &l.w, Some(&l.b), &mut z);
+            let cols: &[f32] = match l.geom {
+                Some(_) => {
+                    l.columns_into(input, rows, &mut tape.cols[k]);
+                    &tape.cols[k]
+                }
+                // A fully connected layer's input matrix is its input: the backward pass reads it
+                // from the previous output (or the network's input, kept for layer 0).
+                None if k == 0 => {
+                    tape.cols[0].clear();
+                    tape.cols[0].extend_from_slice(x);
+                    &tape.cols[0]
+                }
+                None => input,
+            };
+            let z = &mut rest[0];
+            z.resize(r * l.out, 0.0);
+            l.affine(cols, r, &l.w, Some(&l.b), z);
             if k + 1 < n {
                 z.iter_mut().for_each(|v| *v = v.max(0.0));
             }
-            tape.cols[k] = cols;
-            input = z.clone();
-            tape.outs[k] = z;
         }
     }
 
-    /// The output of `rows` inputs.
+    /// The output of `rows` inputs (a tape of its own; [`ConvNet::forward_tape`] reuses one).
     pub fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
         let mut tape = ConvTape::default();
         self.forward_tape(x, rows, &mut tape);
@@ -222,7 +236,11 @@ impl ConvNet {
             let r = l.rows(rows);
             if let Some(g) = grads.as_deref_mut() {
                 let g = &mut g.layers[k];
-                let cols = (&tape.cols[k][..], 1, l.inputs);
+                let input = match (l.geom, k) {
+                    (None, k) if k > 0 => &tape.outs[k - 1][..],
+                    _ => &tape.cols[k][..],
+                };
+                let cols = (input, 1, l.inputs);
                 matmul(l.inputs, l.out, r, &mut g.w, true, cols, (&dz, l.out, 1));
                 col_sums(&dz, l.out, &mut g.b);
             }
@@ -475,18 +493,26 @@ impl Layer {
 
     /// The input matrix `[rows, inputs]`: im2col of each sample, or the input itself.
     fn columns(&self, x: &[f32], batch: usize) -> Vec<f32> {
+        let mut cols = Vec::new();
+        self.columns_into(x, batch, &mut cols);
+        cols
+    }
+
+    /// [`Layer::columns`] into `cols`, reusing its buffer.
+    fn columns_into(&self, x: &[f32], batch: usize, cols: &mut Vec<f32>) {
         let Some(g) = self.geom else {
-            return x.to_vec();
+            cols.clear();
+            cols.extend_from_slice(x);
+            return;
         };
         let per = g.h * g.w * g.c;
-        let mut cols = vec![0f32; batch * g.positions() * g.cols()];
+        cols.resize(batch * g.positions() * g.cols(), 0.0);
         for (src, dst) in x
             .chunks_exact(per)
             .zip(cols.chunks_exact_mut(g.positions() * g.cols()))
         {
             im2col(&g, src, dst);
         }
-        cols
     }
 
     /// z = cols · w + b.
