@@ -78,7 +78,7 @@ fn status(dir: &Path, out: &str) -> Vec<(String, String, String)> {
     assert!(o.status.success(), "{}", text(&o));
     String::from_utf8_lossy(&o.stdout)
         .lines()
-        .filter(|l| !l.contains(" runs: "))
+        .filter(|l| !l.contains(" runs: ") && !l.starts_with("π_0 "))
         .map(|l| {
             let mut w = l.split_whitespace();
             let (s, n) = (w.next().unwrap_or(""), w.next().unwrap_or(""));

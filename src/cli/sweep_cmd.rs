@@ -424,6 +424,17 @@ fn status(out: &Path) -> Result<()> {
         *counts.entry(word).or_default() += 1;
         println!("{word:<8} {:<36} {detail}", c.name);
     }
+    for (name, (st, id)) in jobs
+        .iter()
+        .filter(|(n, _)| !cells.iter().any(|c| &c.name == *n))
+    {
+        let word = match st {
+            slurm::JobState::Queued => "queued".to_string(),
+            slurm::JobState::Running => "running".to_string(),
+            slurm::JobState::Ended(how) => format!("ended: {how}"),
+        };
+        println!("π_0 {name:<40} {word} ({id})");
+    }
     let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
     println!("{} runs: {}", cells.len(), summary.join(", "));
     Ok(())

@@ -373,7 +373,8 @@ fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<((usize, usize, usize), usize
     if let Some(r) = &cfg.radial {
         let unit = |x: f64| (0.0..=1.0).contains(&x);
         if !unit(r.kappa as f64)
-            || !(r.eps >= 0.0)
+            || r.eps.is_nan()
+            || r.eps < 0.0
             || !unit(r.start_fraction)
             || !unit(r.ramp_fraction)
         {
@@ -653,12 +654,10 @@ mod tests {
         }
     }
 
-    /// DQN (dueling, double) learns the bandit: the greedy policy picks the lit action; the
-    /// dueling head's gradient is the transpose of its forward map; a seed repeats the run.
-    #[test]
-    fn dqn_learns_a_contextual_bandit_and_repeats_with_a_seed() {
-        let cfg = DqnConfig {
-            total_steps: 3000,
+    /// A small MLP DQN for the bandit, `steps` long.
+    fn bandit_config(steps: usize) -> DqnConfig {
+        DqnConfig {
+            total_steps: steps,
             learning_starts: 200,
             buffer_size: 2000,
             target_update: 200,
@@ -667,7 +666,14 @@ mod tests {
             hidden: vec![16],
             gamma: 0.5,
             ..DqnConfig::default()
-        };
+        }
+    }
+
+    /// DQN (dueling, double) learns the bandit: the greedy policy picks the lit action; the
+    /// dueling head's gradient is the transpose of its forward map; a seed repeats the run.
+    #[test]
+    fn dqn_learns_a_contextual_bandit_and_repeats_with_a_seed() {
+        let cfg = bandit_config(3000);
         let p = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
         for good in 0..2 {
             let mut data = vec![0u8; 2];
@@ -732,16 +738,8 @@ mod tests {
         assert!((r.eps_at(350, 1000) - 0.05).abs() < 1e-6);
         assert_eq!(r.eps_at(900, 1000), 0.1);
         let cfg = DqnConfig {
-            total_steps: 4000,
-            learning_starts: 200,
-            buffer_size: 2000,
-            target_update: 200,
-            learning_rate: 1e-3,
-            conv: vec![],
-            hidden: vec![16],
-            gamma: 0.5,
             radial: Some(r),
-            ..DqnConfig::default()
+            ..bandit_config(4000)
         };
         let p = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
         let c = dueling_matrix(2);

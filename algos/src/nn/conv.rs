@@ -20,6 +20,7 @@ use crate::error::{AlgoError, Result, io};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::path::Path;
 
 /// One convolution: output channels, kernel size and stride (square).
@@ -247,7 +248,7 @@ impl ConvNet {
             if k == 0 && !input_grad {
                 return None;
             }
-            let mut dx = l.input_grad(&dz, r, &l.w, rows);
+            let mut dx = l.input_grad(&dz, r, (&l.w, l.out), rows);
             if k > 0 {
                 let mask = &tape.outs[k - 1];
                 dx.iter_mut()
@@ -283,11 +284,15 @@ impl ConvNet {
             let (cm, cr) = (layer.columns(&mu, rows), layer.columns(&rad, rows));
             let (w, b, out) = match (&tape.combine, k + 1 == n) {
                 (Some((c, q)), true) => (
-                    fold(&layer.w, layer.inputs, layer.out, c, *q),
-                    fold(&layer.b, 1, layer.out, c, *q),
+                    Cow::Owned(fold(&layer.w, layer.inputs, layer.out, c, *q)),
+                    Cow::Owned(fold(&layer.b, 1, layer.out, c, *q)),
                     *q,
                 ),
-                _ => (layer.w.clone(), layer.b.clone(), layer.out),
+                _ => (
+                    Cow::Borrowed(&layer.w[..]),
+                    Cow::Borrowed(&layer.b[..]),
+                    layer.out,
+                ),
             };
             let r = layer.rows(rows);
             let (mut zm, mut zr) = (vec![0f32; r * out], vec![0f32; r * out]);
@@ -330,8 +335,8 @@ impl ConvNet {
             let dm: Vec<f32> = dlo.iter().zip(&dhi).map(|(a, b)| a + b).collect();
             let dr: Vec<f32> = dlo.iter().zip(&dhi).map(|(a, b)| b - a).collect();
             let (w, out) = match (&tape.combine, k + 1 == n) {
-                (Some((c, q)), true) => (fold(&l.w, l.inputs, l.out, c, *q), *q),
-                _ => (l.w.clone(), l.out),
+                (Some((c, q)), true) => (Cow::Owned(fold(&l.w, l.inputs, l.out, c, *q)), *q),
+                _ => (Cow::Borrowed(&l.w[..]), l.out),
             };
             let r = l.rows(rows);
             let mut gw = vec![0f32; l.inputs * out];
@@ -356,7 +361,7 @@ impl ConvNet {
             );
             gw.iter_mut()
                 .zip(&gr)
-                .zip(&w)
+                .zip(w.iter())
                 .for_each(|((g, d), wv)| *g += d * wv.signum() * (*wv != 0.0) as u8 as f32);
             let mut gb = vec![0f32; out];
             col_sums(&dm, out, &mut gb);
@@ -375,13 +380,8 @@ impl ConvNet {
                 return;
             }
             let aw: Vec<f32> = w.iter().map(|v| v.abs()).collect();
-            let lw = Layer {
-                w: w.clone(),
-                out,
-                ..l.clone()
-            };
-            let dmu = lw.input_grad(&dm, r, &w, rows);
-            let drad = lw.input_grad(&dr, r, &aw, rows);
+            let dmu = l.input_grad(&dm, r, (&w, out), rows);
+            let drad = l.input_grad(&dr, r, (&aw, out), rows);
             dlo = dmu.iter().zip(&drad).map(|(m, d)| 0.5 * (m - d)).collect();
             dhi = dmu.iter().zip(&drad).map(|(m, d)| 0.5 * (m + d)).collect();
         }
@@ -520,17 +520,23 @@ impl Layer {
         affine_with(cols, rows, self.inputs, self.out, w, b, z)
     }
 
-    /// ∂L/∂input (sample layout) from ∂L/∂z, through the weights `w`.
-    fn input_grad(&self, dz: &[f32], rows: usize, w: &[f32], batch: usize) -> Vec<f32> {
+    /// ∂L/∂input (sample layout) from ∂L/∂z, through the weights `w` (`[inputs, out]`).
+    fn input_grad(
+        &self,
+        dz: &[f32],
+        rows: usize,
+        (w, out): (&[f32], usize),
+        batch: usize,
+    ) -> Vec<f32> {
         let mut dcols = vec![0f32; rows * self.inputs];
         matmul(
             rows,
             self.inputs,
-            self.out,
+            out,
             &mut dcols,
             false,
-            (dz, self.out, 1),
-            (w, 1, self.out),
+            (dz, out, 1),
+            (w, 1, out),
         );
         let Some(g) = self.geom else {
             return dcols;

@@ -1,0 +1,61 @@
+//! The DQN Q-network's speed (`algos/src/nn/conv.rs`): the default CNN on 42×42×4 frames
+//! (16@4s2 → 32@3s2 → 256 → 7), batch 32 — forward, forward + backward, and RADIAL's IBP pass with
+//! its backward — against the anchor measured in the same run: the same batch through the
+//! 7056-256-256-7 ReLU MLP the CNN replaced (`nn::dense`). `cargo bench --bench conv`.
+use criterion::{Criterion, criterion_group, criterion_main};
+use serl_algos::backbones::dqn::{DqnConfig, dueling_matrix};
+use serl_algos::nn::conv::{ConvNet, ConvTape};
+use serl_algos::nn::{Activation, Dense, MlpConfig, Tape, device};
+use std::hint::black_box;
+
+fn q_network(c: &mut Criterion) {
+    let cfg = DqnConfig::default();
+    let (batch, a) = (32, 6);
+    let net = ConvNet::new((42, 42, 4), &cfg.conv, &cfg.hidden, a + 1, 0).unwrap();
+    let x: Vec<f32> = (0..batch * net.input_size())
+        .map(|i| ((i * 7919) % 255) as f32 / 255.0)
+        .collect();
+    let mut g = c.benchmark_group("dqn_q_network_batch32");
+    let mlp = Dense::from_mlp(
+        &MlpConfig::new(vec![7056, 256, 256, a + 1], Activation::Relu)
+            .init(&device(), &mut rand::SeedableRng::seed_from_u64(0)),
+    );
+    let mut tape = Tape::default();
+    g.bench_function("anchor_mlp_7056_256_256_forward", |b| {
+        b.iter(|| {
+            mlp.forward_tape(black_box(&x), batch, &mut tape);
+            black_box(tape.output()[0])
+        })
+    });
+    let mut ct = ConvTape::default();
+    g.bench_function("cnn_forward", |b| {
+        b.iter(|| {
+            net.forward_tape(black_box(&x), batch, &mut ct);
+            black_box(ct.output()[0])
+        })
+    });
+    let mut grads = net.zeros_like();
+    let dy = vec![0.01f32; batch * (a + 1)];
+    g.bench_function("cnn_forward_backward", |b| {
+        b.iter(|| {
+            net.forward_tape(black_box(&x), batch, &mut ct);
+            net.backward(&ct, &dy, Some(&mut grads), false);
+        })
+    });
+    let (lo, hi): (Vec<f32>, Vec<f32>) = x.iter().map(|v| (v - 0.01, v + 0.01)).unzip();
+    let comb = dueling_matrix(a);
+    let dq = vec![0.01f32; batch * a];
+    g.bench_function("cnn_ibp_forward", |b| {
+        b.iter(|| black_box(net.ibp_tape(black_box(&lo), &hi, batch, Some((&comb, a)))))
+    });
+    g.bench_function("cnn_ibp_forward_backward", |b| {
+        b.iter(|| {
+            let t = net.ibp_tape(black_box(&lo), &hi, batch, Some((&comb, a)));
+            net.ibp_backward(&t, &dq, &dq, &mut grads);
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, q_network);
+criterion_main!(benches);
