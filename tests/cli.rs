@@ -299,13 +299,24 @@ fn train_dqn_on_pong_writes_its_run_folder() {
         "config.json",
         "metrics.csv",
         "summary.json",
-        "policy/policy.json",
+        "policy/net.json",
+        "policy/weights.bin",
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
     let s: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(s["final_return"].as_f64().unwrap() >= -21.0);
+    // The saved Q-network plays again through `eval`, on the pipeline it was trained with.
+    let o = bin()
+        .args(["eval", "--policy", out.to_str().unwrap(), "--env", "pong"])
+        .args(["--episodes", "1", "--attack-eps", "0"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(e["mean_return"].as_f64().unwrap() >= -21.0, "{e}");
+    assert!(e["attacked_mean_return"].is_null(), "{e}");
     let bad = dir.join("hopper");
     fails_with(
         &[

@@ -343,7 +343,7 @@ fn concurrent_runs_needing_one_pi0_train_it_once() {
     assert_eq!(cached.iter().filter(|c| **c).count(), 1, "{pi0:?}");
     assert_eq!(pi0[0]["j0"], pi0[1]["j0"], "one π_0");
     let entries = std::fs::read_dir(&cache).unwrap().count();
-    assert_eq!(entries, 2, "the entry and its lock file, no partial left");
+    assert_eq!(entries, 1, "the entry alone: no lock file or partial left");
     // A process killed while it holds the lock (mid-pretraining) leaves no lock that blocks.
     let (killed, cache2, next) = (
         scratch("lock-k"),

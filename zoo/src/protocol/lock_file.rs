@@ -11,9 +11,11 @@
 //! - **Stale** locks, left by a job killed mid-work: a waiter takes a lock over when its owner's
 //!   process is gone (same host: no `/proc/<pid>`), or when the file has not changed for
 //!   [`LockTimes::stale_after`] by the waiter's own clock (any host: no clock of another node is
-//!   trusted). A take-over is itself guarded by `<name>.lock.takeover` (taken by link, stale after
-//!   the same time), so two waiters never both take one lock over; the taker re-reads the lock
-//!   under the guard and removes it only if it is still the one it judged stale.
+//!   trusted), or at once when the file is empty (a leftover of the advisory locks of earlier
+//!   versions; this protocol never leaves one empty). A take-over is itself guarded by
+//!   `<name>.lock.takeover` (taken by link, stale after the same time), so two waiters never
+//!   both take one lock over; the taker re-reads the lock under the guard and removes it only if
+//!   it is still the one it judged stale.
 use crate::error::{Result, ZooError, io};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -231,6 +233,11 @@ impl Watch {
             return true;
         }
         let bytes = std::fs::read(path).unwrap_or_default();
+        if bytes.is_empty() && path.exists() {
+            // Never a lock of this protocol (its files are linked or renamed in whole): an empty
+            // file left by the advisory-lock implementation of earlier versions.
+            return true;
+        }
         match &self.seen {
             Some((b, t)) if *b == bytes => t.elapsed() >= times.stale_after,
             _ => {
@@ -380,6 +387,16 @@ mod tests {
         assert!(took);
         assert!(t0.elapsed() < fast().stale_after, "no wait for silence");
         assert_eq!(read_owner(&p).unwrap().token, lock.owner().token);
+    }
+
+    #[test]
+    fn an_empty_lock_file_of_earlier_versions_is_taken_over_at_once() {
+        let d = scratch("empty");
+        let p = d.join("x.lock");
+        std::fs::write(&p, "").unwrap();
+        let t0 = Instant::now();
+        let _lock = LockFile::acquire(&p, fast(), &mut |_| {}).unwrap();
+        assert!(t0.elapsed() < fast().stale_after);
     }
 
     #[test]
