@@ -292,6 +292,7 @@ fn train_dqn_on_pong_writes_its_run_folder() {
     let o = bin()
         .args(["train", "--algo", "dqn", "--env", "pong", "--steps", "600"])
         .args(["--eval-episodes", "1", "--out", out.to_str().unwrap()])
+        .args(["--dqn", "n_step=3"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -317,7 +318,22 @@ fn train_dqn_on_pong_writes_its_run_folder() {
     let e: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(e["mean_return"].as_f64().unwrap() >= -21.0, "{e}");
     assert!(e["attacked_mean_return"].is_null(), "{e}");
+    let cfg: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["dqn"]["n_step"], 3);
     let bad = dir.join("hopper");
+    for (set, want) in [
+        ("nope=1", "not a DQN setting"),
+        ("n_step=three", "a value of the wrong type"),
+    ] {
+        let (b, d) = (bad.to_str().unwrap(), "--dqn");
+        fails_with(
+            &[
+                "train", "--algo", "dqn", "--env", "pong", "--out", b, d, set,
+            ],
+            want,
+        );
+    }
     fails_with(
         &[
             "train",

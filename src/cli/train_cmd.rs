@@ -43,6 +43,10 @@ pub struct TrainArgs {
     /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack.
     #[arg(long)]
     pub dqn_preset: Option<String>,
+    /// DQN: a setting of DqnConfig, e.g. --dqn n_step=3 --dqn learning_rate=2.5e-4
+    /// --dqn 'conv=[{"channels":16,"kernel":4,"stride":2}]' (repeatable; values in JSON).
+    #[arg(long = "dqn", value_name = "KEY=VALUE")]
+    pub dqn_sets: Vec<String>,
     /// Iterations (rollouts of 2,048 steps) between training checkpoints in `OUT/checkpoint/`;
     /// a run started again with the same `--out` resumes from the last one bit-exactly.
     #[arg(long, default_value_t = 10)]
@@ -78,6 +82,9 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
 pub fn train(a: &TrainArgs) -> Result<()> {
     if a.algo == "dqn" || a.algo == "radial-dqn" {
         return super::train_dqn::train(a);
+    }
+    if !a.dqn_sets.is_empty() {
+        bail!("--dqn sets DQN's options: it needs --algo dqn or radial-dqn");
     }
     let Some(backbone) = Pi0Backbone::parse(&a.algo) else {
         let hint = serl_envs::error::closest(&a.algo, ALGOS.iter().copied())

@@ -66,7 +66,7 @@ fn stack(
 /// DQN's settings for `--algo dqn|radial-dqn` and `--dqn-preset`: the Nature CNN (with its
 /// 512-unit layer) for RADIAL's 84×84 frames, the default small CNN otherwise; RADIAL's robust
 /// loss for `radial-dqn`.
-fn config(a: &TrainArgs) -> DqnConfig {
+fn config(a: &TrainArgs) -> Result<DqnConfig> {
     let mut cfg = DqnConfig {
         total_steps: a.steps,
         seed: a.seed,
@@ -77,7 +77,23 @@ fn config(a: &TrainArgs) -> DqnConfig {
         cfg.conv = dqn::NATURE_CNN.to_vec();
         cfg.hidden = vec![512];
     }
-    cfg
+    let mut v = serde_json::to_value(&cfg)?;
+    for kv in &a.dqn_sets {
+        let Some((k, val)) = kv.split_once('=') else {
+            bail!("--dqn `{kv}`: give KEY=VALUE");
+        };
+        if v.get(k).is_none() {
+            let keys: Vec<&str> = v
+                .as_object()
+                .into_iter()
+                .flatten()
+                .map(|(k, _)| k.as_str())
+                .collect();
+            bail!("--dqn `{k}`: not a DQN setting; known: {}", keys.join(", "));
+        }
+        v[k] = serde_json::from_str(val).unwrap_or_else(|_| serde_json::Value::String(val.into()));
+    }
+    serde_json::from_value(v).context("--dqn: a value of the wrong type")
 }
 
 pub fn train(a: &TrainArgs) -> Result<()> {
@@ -87,7 +103,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let probe = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
     let pipe = pipeline(a, probe.id())?;
     let mut env = stack(&a.env, pipe, true)?;
-    let cfg = config(a);
+    let cfg = config(a)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let config = serde_json::json!({"algo": a.algo, "env": env.id(), "env_kwargs": a.env.set,
         "screen": pipe.0, "stack": pipe.1, "kept_actions": pipe.2, "dqn_preset": a.dqn_preset, "dqn": cfg});

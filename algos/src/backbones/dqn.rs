@@ -9,6 +9,8 @@
 //!   losses (δ = 1) between Q(s, a) and y = r + γ (1 − d) Q′(s′, a′). With `double`, a′ is the
 //!   online network's argmax (van Hasselt et al. 2016); otherwise it is Q′'s own max;
 //! - the target network Q′ is copied from Q every `target_update` steps;
+//! - `n_step` returns (Sutton 1988; Rainbow's multi-step target): y = Σ_{k<n} γ^k r_{t+k} +
+//!   γ^n (1 − d) Q′(s_{t+n}, a′), the window cut at an episode's end;
 //! - `dueling` (Wang et al. 2016): the network's last layer has 1 + |A| outputs (V, A) and
 //!   Q = V + A − mean(A).
 //!
@@ -74,6 +76,9 @@ pub struct DqnConfig {
     pub hidden: Vec<usize>,
     pub dueling: bool,
     pub double: bool,
+    /// Rewards summed before bootstrapping: y = Σ_{k<n} γ^k r_{t+k} + γ^n Q′(s_{t+n}, a′)
+    /// (1: one-step DQN; the window stops at an episode's end).
+    pub n_step: usize,
     /// RADIAL-DQN's robust loss (None: plain DQN).
     pub radial: Option<RadialConfig>,
     pub seed: u64,
@@ -108,6 +113,7 @@ impl Default for DqnConfig {
             hidden: vec![256],
             dueling: true,
             double: true,
+            n_step: 1,
             radial: None,
             seed: 0,
         }
@@ -326,14 +332,38 @@ impl Replay {
         self.next = (i + 1) % self.cap;
         self.len = (self.len + 1).min(self.cap);
     }
-    /// A slot whose next observation is known: every stored one but the newest.
-    fn sample(&self, rng: &mut StdRng) -> usize {
+    /// A slot whose `n`-step window is complete ([`Replay::window`]).
+    fn sample(&self, n: usize, rng: &mut StdRng) -> usize {
         loop {
             let i = rng.random_range(0..self.len);
-            if (i + 1) % self.cap != self.next || self.last_obs[i].is_some() {
+            if self.window(i, n, 1.0).is_some() {
                 return i;
             }
         }
+    }
+    /// The `n`-step return from slot `i`: (Σ_k γ^k r_{i+k}, the bootstrap's discount — γ^m after
+    /// m rewards, 0 when the episode terminated — and the slot whose next observation is
+    /// bootstrapped). The window stops at the episode's end; None when it would need a step not
+    /// stored yet.
+    fn window(&self, i: usize, n: usize, gamma: f32) -> Option<(f32, f32, usize)> {
+        let (mut ret, mut disc, mut j) = (0f32, 1f32, i);
+        for k in 0..n.max(1) {
+            if k > 0 {
+                j = (j + 1) % self.cap;
+                if j == self.next {
+                    return None; // past the newest step
+                }
+            }
+            ret += disc * self.rewards[j];
+            disc *= gamma;
+            if self.terminal[j] {
+                return Some((ret, 0.0, j));
+            }
+            if self.last_obs[j].is_some() {
+                break;
+            }
+        }
+        ((j + 1) % self.cap != self.next || self.last_obs[j].is_some()).then_some((ret, disc, j))
     }
     fn next_obs(&self, i: usize) -> &[u8] {
         match &self.last_obs[i] {
@@ -365,9 +395,15 @@ fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<((usize, usize, usize), usize
         Space::Box(b) if b.shape.len() == 3 => (b.shape[0], b.shape[1], b.shape[2]),
         _ => return Err(AlgoError::Invalid("DQN needs image observations".into())),
     };
-    if cfg.batch_size == 0 || cfg.train_freq == 0 || cfg.target_update == 0 || cfg.buffer_size < 2 {
+    if cfg.batch_size == 0
+        || cfg.train_freq == 0
+        || cfg.target_update == 0
+        || cfg.n_step == 0
+        || cfg.buffer_size < 2 * cfg.n_step.max(1)
+    {
         return Err(AlgoError::Invalid(
-            "DQN: batch_size, train_freq and target_update ≥ 1, buffer_size ≥ 2".into(),
+            "DQN: batch_size, train_freq, target_update and n_step ≥ 1, buffer_size ≥ 2·n_step"
+                .into(),
         ));
     }
     if let Some(r) = &cfg.radial {
@@ -409,7 +445,14 @@ fn update(
     rng: &mut StdRng,
 ) -> f32 {
     let (bs, dim) = (cfg.batch_size, rb.dim);
-    let idx: Vec<usize> = (0..bs).map(|_| rb.sample(rng)).collect();
+    let idx: Vec<usize> = (0..bs).map(|_| rb.sample(cfg.n_step, rng)).collect();
+    let windows: Vec<(f32, f32, usize)> = idx
+        .iter()
+        .map(|&i| {
+            rb.window(i, cfg.n_step, cfg.gamma)
+                .expect("a sampled window")
+        })
+        .collect();
     let scale = |rows: Vec<&[u8]>| -> Vec<f32> {
         rows.into_iter()
             .flat_map(|r| r.iter().map(|&v| v as f32 / 255.0))
@@ -420,7 +463,7 @@ fn update(
             .map(|&i| &rb.obs[i * dim..(i + 1) * dim])
             .collect(),
     );
-    let s2 = scale(idx.iter().map(|&i| rb.next_obs(i)).collect());
+    let s2 = scale(windows.iter().map(|w| rb.next_obs(w.2)).collect());
     l.target.forward_tape(&s2, bs, &mut l.tape_next);
     let q2t = combine(l.tape_next.output(), a, cfg.dueling);
     let q2o = if cfg.double {
@@ -438,12 +481,8 @@ fn update(
     let (mut dq, mut loss) = (vec![0f32; bs * a], 0f32);
     for (k, &i) in idx.iter().enumerate() {
         let next = argmax(&q2o[k * a..(k + 1) * a]);
-        let boot = if rb.terminal[i] {
-            0.0
-        } else {
-            q2t[k * a + next]
-        };
-        let y = rb.rewards[i] + cfg.gamma * boot;
+        let (ret, disc, _) = windows[k];
+        let y = ret + disc * q2t[k * a + next];
         let d = q[k * a + rb.actions[i]] - y;
         loss += if d.abs() <= 1.0 {
             0.5 * d * d
@@ -557,7 +596,7 @@ pub fn train(
         } else {
             s.obs
         };
-        if step >= cfg.learning_starts && step % cfg.train_freq == 0 && rb.len > 1 {
+        if step >= cfg.learning_starts && step % cfg.train_freq == 0 && rb.len > cfg.n_step {
             let eps = cfg
                 .radial
                 .as_ref()
@@ -669,6 +708,22 @@ mod tests {
         }
     }
 
+    /// n-step windows: returns and discounts by hand, cut at an episode's end, none past the
+    /// newest step.
+    #[test]
+    fn n_step_windows_stop_at_episode_ends() {
+        let mut rb = Replay::new(1, 8);
+        for (r, term) in [(1.0, false), (2.0, false), (4.0, true), (8.0, false)] {
+            rb.push(&[0], 0, r, term, term.then(|| vec![9]));
+        }
+        let w = |i, n| rb.window(i, n, 0.5);
+        assert_eq!(w(0, 1), Some((1.0, 0.5, 0)));
+        assert_eq!(w(0, 2), Some((2.0, 0.25, 1)));
+        assert_eq!(w(0, 5), Some((3.0, 0.0, 2)), "cut at the terminal step");
+        assert_eq!(w(3, 1), None, "the newest step's successor is not stored");
+        assert_eq!(w(1, 3), Some((4.0, 0.0, 2)));
+    }
+
     /// DQN (dueling, double) learns the bandit: the greedy policy picks the lit action; the
     /// dueling head's gradient is the transpose of its forward map; a seed repeats the run.
     #[test]
@@ -760,5 +815,26 @@ mod tests {
         };
         let e = train(&mut Lights::new(), &bad, &mut |_| {}).err().unwrap();
         assert!(e.to_string().contains("RADIAL-DQN"), "{e}");
+        // Three-step returns learn the bandit too.
+        let p = train(
+            &mut Lights::new(),
+            &DqnConfig {
+                n_step: 3,
+                ..bandit_config(3000)
+            },
+            &mut |_| {},
+        )
+        .unwrap();
+        let obs = |good: usize| {
+            let mut data = vec![0u8; 2];
+            data[good] = 255;
+            Obs::Image(Image {
+                height: 1,
+                width: 2,
+                channels: 1,
+                data,
+            })
+        };
+        assert_eq!((p.act(&obs(0)).unwrap(), p.act(&obs(1)).unwrap()), (0, 1));
     }
 }
