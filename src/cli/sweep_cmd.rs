@@ -334,11 +334,11 @@ fn arguments(r: &RunArgs) -> Vec<String> {
     v
 }
 
-/// Refuses a sweep folder in which a cell of the same name ran with other arguments.
-fn check_folder(out: &Path, cells: &[Cell]) -> Result<()> {
+/// The cells recorded in `out/sweep.json` (None when the folder has none yet).
+fn read_state(out: &Path) -> Result<Option<Vec<Cell>>> {
     let path = out.join(STATE_FILE);
     let Ok(text) = std::fs::read_to_string(&path) else {
-        return Ok(());
+        return Ok(None);
     };
     let v: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is corrupt", path.display()))?;
@@ -349,8 +349,14 @@ fn check_folder(out: &Path, cells: &[Cell]) -> Result<()> {
             v["format"]
         );
     }
-    let old: Vec<Cell> = serde_json::from_value(v["cells"].clone())
-        .with_context(|| format!("{} is corrupt", path.display()))?;
+    serde_json::from_value(v["cells"].clone())
+        .map(Some)
+        .with_context(|| format!("{} is corrupt", path.display()))
+}
+
+/// Refuses a sweep folder in which a cell of the same name ran with other arguments.
+fn check_folder(out: &Path, cells: &[Cell]) -> Result<()> {
+    let old = read_state(out)?.unwrap_or_default();
     for c in cells {
         if let Some(o) = old.iter().find(|o| o.name == c.name)
             && o.args != c.args
@@ -370,11 +376,7 @@ fn check_folder(out: &Path, cells: &[Cell]) -> Result<()> {
 /// Writes `sweep.json`: the cells of earlier specs in this folder and this spec's.
 fn save_state(out: &Path, cells: &[Cell]) -> Result<()> {
     let path = out.join(STATE_FILE);
-    let mut all: Vec<Cell> = std::fs::read_to_string(&path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| serde_json::from_value(v["cells"].clone()).ok())
-        .unwrap_or_default();
+    let mut all = read_state(out)?.unwrap_or_default();
     for c in cells {
         if !all.iter().any(|o| o.name == c.name) {
             all.push(c.clone());
@@ -400,13 +402,8 @@ fn state(out: &Path, c: &Cell) -> &'static str {
 /// `sweep status DIR`: each run's state — done (results.json), running / queued (squeue), failed
 /// (the exit its job left), partial or todo (never submitted) — and a count per state.
 fn status(out: &Path) -> Result<()> {
-    let path = out.join(STATE_FILE);
-    let text = std::fs::read_to_string(&path)
+    let cells = read_state(out)?
         .with_context(|| format!("{} is not a sweep folder (no {STATE_FILE})", out.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{} is corrupt", path.display()))?;
-    let cells: Vec<Cell> = serde_json::from_value(v["cells"].clone())
-        .with_context(|| format!("{} is corrupt", path.display()))?;
     let jobs = if slurm::is_slurm_sweep(out) {
         slurm::job_states(out)?
     } else {

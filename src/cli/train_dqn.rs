@@ -100,8 +100,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     if a.out.join("summary.json").is_file() {
         bail!("{} holds a finished run (summary.json)", a.out.display());
     }
-    let probe = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
-    let pipe = pipeline(a, probe.id())?;
+    let pipe = pipeline(a, serl_envs::spec(&a.env.env)?.id)?;
     let mut env = stack(&a.env, pipe, true)?;
     let cfg = config(a)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;

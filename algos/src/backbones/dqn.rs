@@ -268,11 +268,7 @@ fn uncombine(dq: &[f32], a: usize, dueling: bool) -> Vec<f32> {
 }
 
 /// The index of the largest value (the first of ties).
-pub fn argmax_of(v: &[f32]) -> usize {
-    argmax(v)
-}
-
-fn argmax(v: &[f32]) -> usize {
+pub fn argmax(v: &[f32]) -> usize {
     (0..v.len()).fold(0, |k, i| if v[i] > v[k] { i } else { k })
 }
 
@@ -284,11 +280,7 @@ fn image_bytes(obs: &Obs) -> Result<&[u8]> {
 }
 
 /// An image observation as the network's input: bytes / 255.
-pub fn scaled_frame(obs: &Obs) -> Result<Vec<f32>> {
-    scaled(obs)
-}
-
-fn scaled(obs: &Obs) -> Result<Vec<f32>> {
+pub fn scaled(obs: &Obs) -> Result<Vec<f32>> {
     Ok(image_bytes(obs)?
         .iter()
         .map(|&v| v as f32 / 255.0)

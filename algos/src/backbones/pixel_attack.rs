@@ -4,7 +4,7 @@
 //! RADIAL-DQN evaluate with (Madry et al. 2018; Zhang et al. 2020) — and the policy acts greedily
 //! on the perturbed frame. `steps` iterations of size `2.5·ε/steps` (Madry's rule), starting
 //! from the clean frame.
-use super::dqn::{DqnPolicy, argmax_of, scaled_frame};
+use super::dqn::{DqnPolicy, argmax, scaled};
 use crate::error::{AlgoError, Result};
 use crate::nn::conv::ConvTape;
 use serl_envs::{Action, Env};
@@ -20,7 +20,7 @@ impl PgdAttack {
     /// The perturbed frame `x` (values in [0, 1]) that lowers the greedy action's probability.
     pub fn perturb(&self, p: &DqnPolicy, x: &[f32]) -> Vec<f32> {
         let a = p.actions;
-        let greedy = argmax_of(&p.q_values(x, 1));
+        let greedy = argmax(&p.q_values(x, 1));
         let alpha = 2.5 * self.eps / self.steps.max(1) as f32;
         let mut adv = x.to_vec();
         let mut tape = ConvTape::default();
@@ -66,7 +66,7 @@ pub fn evaluate(
         let (mut obs, _) = env.reset(Some(seed + e as u64))?;
         let mut ret = 0.0;
         loop {
-            let x = scaled_frame(&obs)?;
+            let x = scaled(&obs)?;
             let x = match attack {
                 Some(at) if at.eps > 0.0 => at.perturb(p, &x),
                 _ => x,
@@ -78,7 +78,7 @@ pub fn evaluate(
                     x.len()
                 )));
             }
-            let s = env.step(&Action::Discrete(argmax_of(&p.q_values(&x, 1))))?;
+            let s = env.step(&Action::Discrete(argmax(&p.q_values(&x, 1))))?;
             ret += s.reward;
             if s.terminated || s.truncated {
                 break;
@@ -110,7 +110,7 @@ mod tests {
         };
         let x: Vec<f32> = (0..36).map(|i| (i as f32 * 0.37).sin().abs()).collect();
         let q = p.q_values(&x, 1);
-        let g = argmax_of(&q);
+        let g = argmax(&q);
         let margin = |q: &[f32]| {
             q[g] - (0..3)
                 .filter(|&i| i != g)

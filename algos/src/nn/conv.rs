@@ -93,6 +93,10 @@ pub struct IbpTape {
     rad: Vec<Vec<f32>>,
     pre: Vec<(Vec<f32>, Vec<f32>)>,
     combine: Option<(Vec<f32>, usize)>,
+    /// The last layer's weights with `combine` folded in (when given).
+    folded: Option<Vec<f32>>,
+    /// |W| of every layer (the folded one for the last), for the radius and its gradient.
+    abs_w: Vec<Vec<f32>>,
 }
 
 impl IbpTape {
@@ -312,6 +316,10 @@ impl ConvNet {
             tape.mu.push(cm);
             tape.rad.push(cr);
             tape.pre.push((pre_lo, pre_hi));
+            tape.abs_w.push(aw);
+            if let Cow::Owned(w) = w {
+                tape.folded = Some(w);
+            }
         }
         tape
     }
@@ -334,9 +342,9 @@ impl ConvNet {
             }
             let dm: Vec<f32> = dlo.iter().zip(&dhi).map(|(a, b)| a + b).collect();
             let dr: Vec<f32> = dlo.iter().zip(&dhi).map(|(a, b)| b - a).collect();
-            let (w, out) = match (&tape.combine, k + 1 == n) {
-                (Some((c, q)), true) => (Cow::Owned(fold(&l.w, l.inputs, l.out, c, *q)), *q),
-                _ => (Cow::Borrowed(&l.w[..]), l.out),
+            let (w, out) = match (&tape.folded, &tape.combine, k + 1 == n) {
+                (Some(f), Some((_, q)), true) => (&f[..], *q),
+                _ => (&l.w[..], l.out),
             };
             let r = l.rows(rows);
             let mut gw = vec![0f32; l.inputs * out];
@@ -379,9 +387,8 @@ impl ConvNet {
             if k == 0 {
                 return;
             }
-            let aw: Vec<f32> = w.iter().map(|v| v.abs()).collect();
-            let dmu = l.input_grad(&dm, r, (&w, out), rows);
-            let drad = l.input_grad(&dr, r, (&aw, out), rows);
+            let dmu = l.input_grad(&dm, r, (w, out), rows);
+            let drad = l.input_grad(&dr, r, (&tape.abs_w[k], out), rows);
             dlo = dmu.iter().zip(&drad).map(|(m, d)| 0.5 * (m - d)).collect();
             dhi = dmu.iter().zip(&drad).map(|(m, d)| 0.5 * (m + d)).collect();
         }
