@@ -349,3 +349,89 @@ fn train_dqn_on_pong_writes_its_run_folder() {
     assert!(!bad.exists());
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `train --algo dqn` killed after its first checkpoint and started again with the same command
+/// ends with the Q-network and metrics of the run that was never interrupted; the checkpoint is
+/// gone once the results are saved, and another command's checkpoint is refused.
+#[test]
+fn train_dqn_resumes_bit_exactly_after_a_kill() {
+    let dir = std::env::temp_dir().join(format!("serl-dqn-resume-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let args = |out: &std::path::Path| {
+        let mut c = bin();
+        c.args(["train", "--algo", "dqn", "--env", "pong", "--steps", "3000"])
+            .args(["--checkpoint-every", "1", "--eval-episodes", "1"])
+            .args([
+                "--dqn",
+                "conv=[]",
+                "--dqn",
+                "hidden=[8]",
+                "--dqn",
+                "learning_starts=1000",
+            ])
+            .args(["--dqn", "n_step=3", "--out", out.to_str().unwrap()]);
+        c
+    };
+    let (full, cut) = (dir.join("full"), dir.join("cut"));
+    let o = args(&full).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut child = args(&cut)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let state = cut.join("checkpoint/state/state.json");
+    let t0 = std::time::Instant::now();
+    while !state.is_file() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before its checkpoint"
+        );
+        assert!(t0.elapsed().as_secs() < 300, "no checkpoint after 300 s");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!cut.join("summary.json").exists());
+    let o = args(&cut).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("resuming from the training checkpoint"),
+        "{err}"
+    );
+    let read = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_eq!(
+        read(&full, "policy/weights.bin"),
+        read(&cut, "policy/weights.bin")
+    );
+    assert_eq!(read(&full, "metrics.csv"), read(&cut, "metrics.csv"));
+    assert!(!cut.join("checkpoint").exists());
+    let s: Value = serde_json::from_slice(&read(&cut, "summary.json")).unwrap();
+    assert_eq!(s["resumed"], true);
+    // A checkpoint left by one command is not resumed by another.
+    let other = dir.join("other");
+    let mut child = args(&other)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    while !other.join("checkpoint/state/state.json").is_file() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before its checkpoint"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let o = args(&other)
+        .args(["--dqn", "learning_rate=0.001"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("checkpoint of another run"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -47,8 +47,9 @@ pub struct TrainArgs {
     /// --dqn 'conv=[{"channels":16,"kernel":4,"stride":2}]' (repeatable; values in JSON).
     #[arg(long = "dqn", value_name = "KEY=VALUE")]
     pub dqn_sets: Vec<String>,
-    /// Iterations (rollouts of 2,048 steps) between training checkpoints in `OUT/checkpoint/`;
-    /// a run started again with the same `--out` resumes from the last one bit-exactly.
+    /// Iterations (rollouts of 2,048 steps; DQN: 2,048 agent steps each) between training
+    /// checkpoints in `OUT/checkpoint/`; a run started again with the same `--out` resumes from
+    /// the last one bit-exactly.
     #[arg(long, default_value_t = 10)]
     pub checkpoint_every: usize,
 }

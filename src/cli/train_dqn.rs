@@ -5,13 +5,16 @@
 //! clipped to ±1 for learning; `--dqn-preset radial` is RADIAL-DQN's pipeline (one 84×84 frame,
 //! restricted actions; its 168×168 crop is left out) — with a progress bar, `metrics.csv` (a row per episode and per
 //! 1,000 steps), the Q-network in `policy/` and `summary.json` with the greedy policy's unclipped
-//! returns.
+//! returns. Every `--checkpoint-every` × 2,048 steps the run checkpoints itself into
+//! `OUT/checkpoint/` ([`serl_algos::backbones::dqn_checkpoint`]); the same command with the same
+//! `--out` resumes it bit-exactly, and the checkpoint is removed once the results are saved.
 use super::env_cmd::EnvArgs;
 use super::train_cmd::TrainArgs;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use serl_algos::backbones::dqn::{self, DqnConfig, DqnPolicy, RadialConfig};
 use serl_algos::backbones::pixel_attack::{self, PgdAttack};
+use serl_algos::backbones::train_checkpoint::{self, TrainCheckpoint};
 use serl_envs::wrappers::{
     AtariConfig, AtariPreprocessing, ClipReward, FrameStackObservation, RestrictActions,
 };
@@ -96,6 +99,39 @@ fn config(a: &TrainArgs) -> Result<DqnConfig> {
     serde_json::from_value(v).context("--dqn: a value of the wrong type")
 }
 
+/// The training checkpoint of `a.out` (module doc) and whether the run resumes from it; a
+/// checkpoint of another command (its config.json differs) is refused before anything is
+/// overwritten.
+fn checkpoint(a: &TrainArgs, config: &serde_json::Value) -> Result<(TrainCheckpoint, bool)> {
+    if a.checkpoint_every == 0 {
+        bail!("--checkpoint-every must be ≥ 1");
+    }
+    let ck = TrainCheckpoint {
+        dir: a.out.join("checkpoint"),
+        every: a.checkpoint_every * 2048,
+    };
+    let resumed = ck.exists();
+    if resumed {
+        let old: Option<serde_json::Value> = std::fs::read(a.out.join("config.json"))
+            .ok()
+            .and_then(|t| serde_json::from_slice(&t).ok());
+        if old.as_ref() != Some(config) {
+            bail!(
+                "{} holds the checkpoint of another run (its config.json differs from this \
+                 command's); choose another --out or delete it",
+                a.out.display()
+            );
+        }
+        let at = train_checkpoint::peek(&ck).and_then(|v| v["steps"].as_u64());
+        eprintln!(
+            "resuming from the training checkpoint in {} at step {} (replaying its actions first)",
+            ck.dir.display(),
+            at.map_or("?".into(), |s| s.to_string())
+        );
+    }
+    Ok((ck, resumed))
+}
+
 pub fn train(a: &TrainArgs) -> Result<()> {
     if a.out.join("summary.json").is_file() {
         bail!("{} holds a finished run (summary.json)", a.out.display());
@@ -103,13 +139,15 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let pipe = pipeline(a, serl_envs::spec(&a.env.env)?.id)?;
     let mut env = stack(&a.env, pipe, true)?;
     let cfg = config(a)?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let config = serde_json::json!({"algo": a.algo, "env": env.id(), "env_kwargs": a.env.set,
         "screen": pipe.0, "stack": pipe.1, "kept_actions": pipe.2, "dqn_preset": a.dqn_preset, "dqn": cfg});
+    let (ck, resumed) = checkpoint(a, &config)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     std::fs::write(
         a.out.join("config.json"),
         serde_json::to_string_pretty(&config)?,
     )?;
+    // Rewritten whole: a resumed run hands the rows before its checkpoint over again.
     let mut csv = std::io::BufWriter::new(std::fs::File::create(a.out.join("metrics.csv"))?);
     writeln!(csv, "step,epsilon,loss,episodic_return")?;
     let bar = ProgressBar::new(a.steps as u64);
@@ -120,7 +158,14 @@ pub fn train(a: &TrainArgs) -> Result<()> {
         .expect("template"),
     );
     let (t0, mut last, mut io) = (Instant::now(), f64::NAN, Ok(()));
-    let policy = dqn::train(env.as_mut(), &cfg, &mut |r| {
+    let run = dqn::DqnCheckpoint {
+        ck: &ck,
+        run: config.clone(),
+    };
+    let from = train_checkpoint::peek(&ck)
+        .and_then(|v| v["steps"].as_u64())
+        .unwrap_or(0);
+    let policy = dqn::train_resumable(env.as_mut(), &cfg, &run, &mut |r| {
         bar.set_position(r.step as u64);
         last = r.episodic_return.unwrap_or(last);
         bar.set_message(format!("clipped return {last:.1}, ε {:.2}", r.epsilon));
@@ -139,13 +184,15 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let mut clean = stack(&a.env, pipe, false)?;
     let returns = pixel_attack::evaluate(&policy, clean.as_mut(), a.eval_episodes, 1000, None)?;
     let mean = returns.iter().sum::<f64>() / returns.len().max(1) as f64;
+    // A resumed run's wall time is this process's, its replay included.
     let summary = serde_json::json!({"algo": a.algo, "env": env.id(), "steps": a.steps, "seed": a.seed,
-        "final_return": mean, "eval_returns": returns, "wall_s": wall,
-        "env_steps_per_sec": a.steps as f64 / wall});
+        "final_return": mean, "eval_returns": returns, "wall_s": wall, "resumed": resumed,
+        "env_steps_per_sec": (a.steps as f64 - from as f64) / wall});
     std::fs::write(
         a.out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
+    train_checkpoint::remove(&ck)?;
     println!("{summary}");
     Ok(())
 }

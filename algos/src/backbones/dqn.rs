@@ -29,11 +29,13 @@
 //! trains a standard DQN first and then fine-tunes robustly, ramping ε over 4M frames; the
 //! fractions scale that to a budget). The standard term is this DQN's Huber loss; RADIAL's code
 //! uses min(δ², |δ|), which differs by at most a factor 2 in scale.
+use super::dqn_checkpoint::{self, DqnSaved, RowBits};
+use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::conv::{ConvNet, ConvSpec, ConvTape};
 use crate::nn::dense::{self, Adam};
-use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 use serl_envs::{Action, Env, Obs, Space};
 
@@ -325,7 +327,7 @@ impl Replay {
         self.len = (self.len + 1).min(self.cap);
     }
     /// A slot whose `n`-step window is complete ([`Replay::window`]).
-    fn sample(&self, n: usize, rng: &mut StdRng) -> usize {
+    fn sample(&self, n: usize, rng: &mut impl Rng) -> usize {
         loop {
             let i = rng.random_range(0..self.len);
             if self.window(i, n, 1.0).is_some() {
@@ -369,7 +371,7 @@ impl Replay {
 }
 
 /// One logged row.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct DqnLogRow {
     pub step: usize,
     pub epsilon: f64,
@@ -434,7 +436,7 @@ fn update(
     cfg: &DqnConfig,
     a: usize,
     eps: f32,
-    rng: &mut StdRng,
+    rng: &mut ChaCha12Rng,
 ) -> f32 {
     let (bs, dim) = (cfg.batch_size, rb.dim);
     let idx: Vec<usize> = (0..bs).map(|_| rb.sample(cfg.n_step, rng)).collect();
@@ -538,10 +540,112 @@ pub fn train(
     cfg: &DqnConfig,
     on_log: &mut dyn FnMut(&DqnLogRow),
 ) -> Result<DqnPolicy> {
+    train_loop(env, cfg, None, on_log)
+}
+
+/// A run's checkpoint: the folder (`every` counts agent steps) and the fingerprint that
+/// identifies the run (env, wrappers, settings) beside `cfg`.
+pub struct DqnCheckpoint<'a> {
+    pub ck: &'a TrainCheckpoint,
+    pub run: serde_json::Value,
+}
+
+/// [`train`], checkpointing into `ck` every `ck.every` steps and resuming bit-exactly from the
+/// checkpoint found there ([`super::dqn_checkpoint`]); a resumed run first hands `on_log` the
+/// rows logged before the checkpoint. The checkpoint is left in place: the caller removes it
+/// once it has saved the results.
+pub fn train_resumable(
+    env: &mut dyn Env,
+    cfg: &DqnConfig,
+    ck: &DqnCheckpoint,
+    on_log: &mut dyn FnMut(&DqnLogRow),
+) -> Result<DqnPolicy> {
+    if ck.ck.every == 0 {
+        return Err(AlgoError::Invalid("DQN: checkpoint every ≥ 1 step".into()));
+    }
+    train_loop(env, cfg, Some(ck), on_log)
+}
+
+/// The running episode: the current observation and its return so far.
+struct Episode {
+    obs: Obs,
+    ret: f64,
+}
+
+/// Steps `env` with `action`, stores the transition and moves `ep` on (resetting at an
+/// episode's end); returns the return of the episode that ended, if one did. Training and a
+/// resume's replay share it, so that a replay rebuilds the buffer exactly.
+fn env_step(
+    env: &mut dyn Env,
+    rb: &mut Replay,
+    ep: &mut Episode,
+    action: usize,
+) -> Result<Option<f64>> {
+    let s = env.step(&Action::Discrete(action))?;
+    ep.ret += s.reward;
+    let end = s.terminated || s.truncated;
+    let last = end
+        .then(|| image_bytes(&s.obs).map(<[u8]>::to_vec))
+        .transpose()?;
+    rb.push(
+        image_bytes(&ep.obs)?,
+        action,
+        s.reward as f32,
+        s.terminated,
+        last,
+    );
+    if end {
+        let ret = std::mem::take(&mut ep.ret);
+        ep.obs = env.reset(None)?.0;
+        return Ok(Some(ret));
+    }
+    ep.obs = s.obs;
+    Ok(None)
+}
+
+/// The first step to take, the log so far and the last loss.
+type Start = (usize, Vec<RowBits>, f32);
+
+/// The state a run starts from: fresh, or a checkpoint's, with the environment and the buffer
+/// rebuilt by replaying its recorded actions.
+fn start(
+    env: &mut dyn Env,
+    cfg: &DqnConfig,
+    (ck, a): (Option<&DqnCheckpoint>, usize),
+    (l, rb, ep, rng): (&mut Learner, &mut Replay, &mut Episode, &mut ChaCha12Rng),
+) -> Result<Start> {
+    let Some(c) = ck else {
+        return Ok((0, Vec::new(), 0.0));
+    };
+    let Some(r) = dqn_checkpoint::load(c.ck, &fingerprint(c, cfg), &l.q, a)? else {
+        return Ok((0, Vec::new(), 0.0));
+    };
+    for &action in &r.actions {
+        env_step(env, rb, ep, action)?;
+    }
+    let obs_hash = dqn_checkpoint::fnv1a(image_bytes(&ep.obs)?);
+    if ep.ret.to_bits() != r.state.episode_return || obs_hash != r.state.obs_hash {
+        return Err(dqn_checkpoint::replay_mismatch(c.ck));
+    }
+    *rng = r.state.rng.restore().map_err(|m| AlgoError::Checkpoint {
+        path: c.ck.dir.display().to_string(),
+        message: m,
+    })?;
+    (l.q, l.target, l.adam) = (r.q, r.target, r.adam);
+    Ok((r.state.steps, r.state.log, f32::from_bits(r.state.loss)))
+}
+
+/// The loop of [`train`] and [`train_resumable`].
+fn train_loop(
+    env: &mut dyn Env,
+    cfg: &DqnConfig,
+    ck: Option<&DqnCheckpoint>,
+    on_log: &mut dyn FnMut(&DqnLogRow),
+) -> Result<DqnPolicy> {
     let (shape, a) = check(env, cfg)?;
     let dim = shape.0 * shape.1 * shape.2;
     let _ftz = dense::FlushSubnormals::new();
-    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let mut rng = ChaCha12Rng::seed_from_u64(cfg.seed);
     let outputs = if cfg.dueling { a + 1 } else { a };
     let q = ConvNet::new(shape, &cfg.conv, &cfg.hidden, outputs, rng.random())?;
     let mut l = Learner {
@@ -554,40 +658,25 @@ pub fn train(
         q,
     };
     let mut rb = Replay::new(dim, cfg.buffer_size);
-    let (mut obs, _) = env.reset(Some(cfg.seed))?;
-    let (mut ret, mut loss) = (0.0, 0.0);
+    let mut ep = Episode {
+        obs: env.reset(Some(cfg.seed))?.0,
+        ret: 0.0,
+    };
+    let (first, mut log, mut loss) =
+        start(env, cfg, (ck, a), (&mut l, &mut rb, &mut ep, &mut rng))?;
+    log.iter().for_each(|r| on_log(&row_of(r)));
+    let mut pending = Vec::new();
     let explore = (cfg.eps_fraction * cfg.total_steps as f64).max(1.0);
-    for step in 0..cfg.total_steps {
+    for step in first..cfg.total_steps {
         let eps = cfg.eps_start + (cfg.eps_end - cfg.eps_start) * (step as f64 / explore).min(1.0);
         let action = if rng.random_bool(eps.clamp(0.0, 1.0)) {
             rng.random_range(0..a)
         } else {
-            l.q.forward_tape(&scaled(&obs)?, 1, &mut l.tape_act);
+            l.q.forward_tape(&scaled(&ep.obs)?, 1, &mut l.tape_act);
             argmax(&combine(l.tape_act.output(), a, cfg.dueling))
         };
-        let s = env.step(&Action::Discrete(action))?;
-        ret += s.reward;
-        let end = s.terminated || s.truncated;
-        let last = if end {
-            Some(image_bytes(&s.obs)?.to_vec())
-        } else {
-            None
-        };
-        rb.push(
-            image_bytes(&obs)?,
-            action,
-            s.reward as f32,
-            s.terminated,
-            last,
-        );
-        let mut row = None;
-        obs = if end {
-            row = Some(ret);
-            ret = 0.0;
-            env.reset(None)?.0
-        } else {
-            s.obs
-        };
+        let ended = env_step(env, &mut rb, &mut ep, action)?;
+        pending.push(action);
         if step >= cfg.learning_starts && step % cfg.train_freq == 0 && rb.len > cfg.n_step {
             let eps = cfg
                 .radial
@@ -598,13 +687,25 @@ pub fn train(
         if step % cfg.target_update == 0 {
             l.target = l.q.clone();
         }
-        if row.is_some() || step % 1000 == 0 {
-            on_log(&DqnLogRow {
-                step,
-                epsilon: eps,
-                loss,
-                episodic_return: row,
-            });
+        if ended.is_some() || step % 1000 == 0 {
+            let row = (step, eps.to_bits(), loss.to_bits(), ended.map(f64::to_bits));
+            on_log(&row_of(&row));
+            log.push(row);
+        }
+        match ck {
+            Some(c) if (step + 1) % c.ck.every == 0 && step + 1 < cfg.total_steps => {
+                let hash = dqn_checkpoint::fnv1a(image_bytes(&ep.obs)?);
+                let state = DqnSaved::new(
+                    fingerprint(c, cfg),
+                    step + 1,
+                    RngState::of(&rng),
+                    (loss, ep.ret, hash),
+                    log.clone(),
+                );
+                dqn_checkpoint::save(c.ck, &state, (&l.q, &l.target, &l.adam), &pending)?;
+                pending.clear();
+            }
+            _ => {}
         }
     }
     Ok(DqnPolicy {
@@ -614,9 +715,24 @@ pub fn train(
     })
 }
 
+/// The fingerprint a checkpoint is kept under: the caller's run description and the settings.
+fn fingerprint(c: &DqnCheckpoint, cfg: &DqnConfig) -> serde_json::Value {
+    serde_json::json!({"run": c.run, "dqn": cfg})
+}
+
+fn row_of(&(step, eps, loss, ret): &RowBits) -> DqnLogRow {
+    DqnLogRow {
+        step,
+        epsilon: f64::from_bits(eps),
+        loss: f32::from_bits(loss),
+        episodic_return: ret.map(f64::from_bits),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::rngs::StdRng;
     use serl_envs::{BoxSpace, DType, Discrete, Image, Info, Step};
 
     /// A contextual bandit on a 1 × 2 image: the lit pixel names the rewarded action (+1, else
@@ -763,6 +879,68 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    /// A run interrupted after three checkpoints and started again ends with the network and
+    /// log of the run that was never interrupted; another run's settings and a damaged action
+    /// record are refused.
+    #[test]
+    fn an_interrupted_run_resumes_bit_exactly() {
+        use std::panic::{AssertUnwindSafe, catch_unwind};
+        let cfg = DqnConfig {
+            n_step: 3,
+            ..bandit_config(1500)
+        };
+        let dir = std::env::temp_dir().join(format!("serl-dqn-resume-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let ck = TrainCheckpoint {
+            dir: dir.clone(),
+            every: 250,
+        };
+        let run = DqnCheckpoint {
+            ck: &ck,
+            run: serde_json::json!({"env": "lights"}),
+        };
+        let mut full_log = Vec::new();
+        let full = train(&mut Lights::new(), &cfg, &mut |r| full_log.push(r.clone())).unwrap();
+        let cut = catch_unwind(AssertUnwindSafe(|| {
+            train_resumable(&mut Lights::new(), &cfg, &run, &mut |r| {
+                assert!(r.step < 900, "interrupted");
+            })
+        }));
+        assert!(cut.is_err());
+        assert!(
+            ck.exists(),
+            "checkpoints were written before the interruption"
+        );
+        let mut log = Vec::new();
+        let resumed =
+            train_resumable(&mut Lights::new(), &cfg, &run, &mut |r| log.push(r.clone())).unwrap();
+        assert_eq!(
+            full.net.params().collect::<Vec<_>>(),
+            resumed.net.params().collect::<Vec<_>>()
+        );
+        assert_eq!(full_log, log);
+        let other = DqnConfig {
+            learning_rate: 2e-3,
+            ..cfg.clone()
+        };
+        let refused = train_resumable(&mut Lights::new(), &other, &run, &mut |_| {});
+        assert!(
+            matches!(refused, Err(AlgoError::Checkpoint { .. })),
+            "{:?}",
+            refused.err()
+        );
+        let record = dir.join("actions.f32");
+        let bytes = std::fs::read(&record).unwrap();
+        std::fs::write(&record, &bytes[..bytes.len() / 2]).unwrap();
+        let damaged = train_resumable(&mut Lights::new(), &cfg, &run, &mut |_| {});
+        assert!(
+            matches!(damaged, Err(AlgoError::Checkpoint { .. })),
+            "{:?}",
+            damaged.err()
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     fn lit(good: usize) -> Vec<f32> {

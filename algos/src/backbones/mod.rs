@@ -11,6 +11,8 @@
 //! - [`ppo_loss`]: PPO's minibatch loss and its hand-written gradient (plain buffers);
 //! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021);
 //! - [`dqn`]: DQN (dueling, double) on frames with RADIAL-DQN's robust loss as a setting;
+//! - [`dqn_checkpoint`]: DQN's bit-exact resume (its state file, networks and the replay of its
+//!   recorded actions), on `train_checkpoint`'s layout;
 //! - [`pixel_attack`]: the PGD attack on a Q-network's greedy action and the attacked return;
 //! - [`behaviour_cloning`]: a deterministic tanh actor fitted to target actions (FPT's cloning);
 //! - [`train_checkpoint`]: bit-exact resume of interrupted runs: the folder layout, atomic saves and
@@ -25,6 +27,7 @@
 //! checkpoint folder, backbone choice) is [`crate::pi0`].
 pub mod behaviour_cloning;
 pub mod dqn;
+pub mod dqn_checkpoint;
 pub mod pixel_attack;
 pub mod ppo;
 pub mod ppo_hooks;

@@ -229,6 +229,17 @@ fn save(
     saved: &Saved,
     write_files: &dyn Fn(&Path) -> Result<()>,
 ) -> Result<()> {
+    save_state(ck, saved, write_files)
+}
+
+/// Writes the checkpoint of any trainer: `state` (serialised as `state.json`; it must carry the
+/// `format` and `fingerprint` fields [`load_state`] checks) and the files `write_files` puts into
+/// the fresh folder it is given; the previous checkpoint is replaced by two renames.
+pub fn save_state<T: Serialize>(
+    ck: &TrainCheckpoint,
+    state: &T,
+    write_files: &dyn Fn(&Path) -> Result<()>,
+) -> Result<()> {
     fn io(p: &Path) -> impl Fn(std::io::Error) -> AlgoError + '_ {
         move |e| ck_err(p, e.to_string())
     }
@@ -238,7 +249,7 @@ fn save(
     }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
     write_files(&tmp)?;
-    let json = serde_json::to_vec(saved).expect("checkpoint state serialises");
+    let json = serde_json::to_vec(state).expect("checkpoint state serialises");
     {
         let mut f = std::fs::File::create(tmp.join("state.json")).map_err(io(&tmp))?;
         f.write_all(&json).map_err(io(&tmp))?;
@@ -258,32 +269,51 @@ fn save(
     Ok(())
 }
 
+/// The last checkpoint's `state.json` as it is, unchecked (to tell a user where a run resumes;
+/// [`load_state`] checks it before anything is restored). None without a readable one.
+pub fn peek(ck: &TrainCheckpoint) -> Option<serde_json::Value> {
+    let text = std::fs::read(state_dir(&ck.dir)?.join("state.json")).ok()?;
+    serde_json::from_slice(&text).ok()
+}
+
 /// Reads the last checkpoint in `ck.dir`, if any, refusing one of another run or format.
 /// Returns the folder holding its network files with the state.
 fn load(ck: &TrainCheckpoint, fingerprint: &serde_json::Value) -> Result<Option<(PathBuf, Saved)>> {
+    load_state(ck, FORMAT, fingerprint)
+}
+
+/// Reads the last checkpoint in `ck.dir` written by [`save_state`], if any: its `format` must be
+/// `format` and its `fingerprint` equal `fingerprint` (a checkpoint of another run is refused,
+/// never reused). Returns the folder holding its files with the state.
+pub fn load_state<T: serde::de::DeserializeOwned>(
+    ck: &TrainCheckpoint,
+    format: &str,
+    fingerprint: &serde_json::Value,
+) -> Result<Option<(PathBuf, T)>> {
     let Some(dir) = state_dir(&ck.dir) else {
         return Ok(None);
     };
     let path = dir.join("state.json");
     let text = std::fs::read(&path).map_err(|e| ck_err(&path, format!("cannot read: {e}")))?;
-    let saved: Saved = serde_json::from_slice(&text)
-        .map_err(|e| ck_err(&path, format!("corrupt training checkpoint: {e}")))?;
-    if saved.format != FORMAT {
+    let corrupt = |e: serde_json::Error| ck_err(&path, format!("corrupt training checkpoint: {e}"));
+    let value: serde_json::Value = serde_json::from_slice(&text).map_err(corrupt)?;
+    if value["format"] != format {
         return Err(ck_err(
             &path,
-            format!("format {}, this build reads {FORMAT}", saved.format),
+            format!("format {}, this build reads {format}", value["format"]),
         ));
     }
-    if &saved.fingerprint != fingerprint {
+    if &value["fingerprint"] != fingerprint {
         return Err(ck_err(
             &path,
             format!(
                 "made by another run (env or config differ): it has {}, this run is {}; \
                  use another folder or delete this one",
-                saved.fingerprint, fingerprint
+                value["fingerprint"], fingerprint
             ),
         ));
     }
+    let saved = serde_json::from_value(value).map_err(corrupt)?;
     Ok(Some((dir, saved)))
 }
 
