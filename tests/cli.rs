@@ -321,6 +321,51 @@ fn train_dqn_on_pong_writes_its_run_folder() {
     let cfg: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["dqn"]["n_step"], 3);
+    // It plays the frames `env render --policy` draws, raw and at an evolution stage.
+    for (name, extra) in [
+        ("raw", vec![]),
+        ("stage3", vec!["--schedule", "paper", "--stage", "3"]),
+    ] {
+        let r = dir.join(name);
+        let o = bin()
+            .args([
+                "env", "render", "--env", "pong", "--frames", "40", "--every", "10",
+            ])
+            .args([
+                "--policy",
+                out.to_str().unwrap(),
+                "--out",
+                r.to_str().unwrap(),
+            ])
+            .args(&extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        for f in [
+            "frame-00000.png",
+            "frame-00030.png",
+            "strip.png",
+            "animation.gif",
+        ] {
+            assert!(r.join(f).is_file(), "{name}: {f}");
+        }
+        assert!(!r.join("frame-00040.png").exists());
+    }
+    let (o, r) = (out.to_str().unwrap(), dir.join("freeway"));
+    fails_with(
+        &[
+            "env",
+            "render",
+            "--env",
+            "freeway",
+            "--policy",
+            o,
+            "--out",
+            r.to_str().unwrap(),
+        ],
+        "was trained on PongNative-v0",
+    );
+    assert!(!r.exists());
     let bad = dir.join("hopper");
     for (set, want) in [
         ("nope=1", "not a DQN setting"),

@@ -7,17 +7,19 @@ pub enum AlgoError {
     Invalid(String),
     #[error(transparent)]
     Env(#[from] serl_envs::EnvError),
-    #[error("{context}: {source}")]
+    /// The I/O error is part of the message, not a `source()`: a caller printing the chain
+    /// (anyhow's `{:#}`) would print it twice.
+    #[error("{context}: {cause}")]
     Io {
         context: String,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
 /// Wraps an I/O error with what was being done.
 pub fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> AlgoError {
     let context = context.into();
-    move |source| AlgoError::Io { context, source }
+    move |cause| AlgoError::Io { context, cause }
 }
 
 pub type Result<T, E = AlgoError> = std::result::Result<T, E>;

@@ -1,15 +1,20 @@
-//! `serl-bench env render --env pong --frames N --out DIR [--schedule S --stage K] [--seed K]`:
-//! plays N frames with seeded random actions and writes each `--every`-th frame as a PNG — the raw
-//! frame, or with `--schedule` the frame as the agent sees it at stage K — plus `strip.png`, up to
-//! eight of them side by side, and `animation.gif` of all of them at their Atari timing, so that
-//! a person can see the game and what an evolution does to it.
+//! `serl-bench env render --env pong --frames N --out DIR [--schedule S --stage K] [--seed K]
+//! [--policy DIR]`: plays N frames — with seeded random actions, or with `--policy` a Q-network
+//! from `train --algo dqn|radial-dqn` acting greedily through the pipeline it was trained with
+//! (frame skip 4: one decision per 4 frames) — and writes each `--every`-th frame as a PNG — the
+//! raw frame, or with `--schedule` the frame as the agent sees it at stage K — plus `strip.png`,
+//! up to eight of them side by side, and `animation.gif` of all of them at their Atari timing, so
+//! that a person can see the game, what an evolution does to it, and how a policy plays it.
 use super::env_cmd::{EnvArgs, staged};
+use super::train_dqn;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
-use serl_envs::{Env, Image, make_with, parse_kwargs};
+use serl_algos::backbones::dqn::DqnPolicy;
+use serl_envs::{Action, Env, Image, Info, Obs, Space, Step, make_with, parse_kwargs};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
@@ -32,6 +37,10 @@ pub struct RenderArgs {
     /// Seed of the reset, the actions and the schedule's parameters.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// A Q-network (`train --algo dqn` run folder or its `policy/`) plays instead of random
+    /// actions, on the frames of --schedule's stage when one is given.
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
 }
 
 pub fn run(a: &RenderArgs) -> Result<()> {
@@ -53,22 +62,20 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         Some(s) => Box::new(staged(env, s, a.stage, a.seed)?),
         None => env,
     };
+    let policy = a
+        .policy
+        .as_deref()
+        .map(|p| load(p, &a.env.env))
+        .transpose()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let mut rng = StdRng::seed_from_u64(a.seed);
-    let (mut obs, _) = env.reset(Some(a.seed))?;
+    let frames = match policy {
+        Some((policy, pipe)) => played(env, &policy, pipe, a)?,
+        None => random(env.as_mut(), a)?,
+    };
     let mut kept = Vec::new();
-    for t in 0..a.frames {
-        if t % a.every == 0 {
-            let img = obs.as_image().context("an image observation")?.clone();
-            write(&a.out.join(format!("frame-{t:05}.png")), &img)?;
-            kept.push(img);
-        }
-        let step = env.step(&env.action_space().sample_action(&mut rng))?;
-        obs = if step.terminated || step.truncated {
-            env.reset(None)?.0
-        } else {
-            step.obs
-        };
+    for (t, img) in frames.into_iter().enumerate().step_by(a.every) {
+        write(&a.out.join(format!("frame-{t:05}.png")), &img)?;
+        kept.push(img);
     }
     let strip = side_by_side(&kept[..kept.len().min(8)]);
     write(&a.out.join("strip.png"), &strip)?;
@@ -86,6 +93,98 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// The observations of `a.frames` steps of seeded random actions.
+fn random(env: &mut dyn Env, a: &RenderArgs) -> Result<Vec<Image>> {
+    let mut rng = StdRng::seed_from_u64(a.seed);
+    let (mut obs, _) = env.reset(Some(a.seed))?;
+    let mut frames = Vec::with_capacity(a.frames);
+    while frames.len() < a.frames {
+        frames.push(obs.as_image().context("an image observation")?.clone());
+        let step = env.step(&env.action_space().sample_action(&mut rng))?;
+        obs = if step.terminated || step.truncated {
+            env.reset(None)?.0
+        } else {
+            step.obs
+        };
+    }
+    Ok(frames)
+}
+
+/// The policy folder (a run folder or its `policy/`) and its pipeline.
+fn load(dir: &Path, env: &str) -> Result<(DqnPolicy, train_dqn::Pipeline)> {
+    let dir = if dir.join("policy/net.json").is_file() {
+        dir.join("policy")
+    } else {
+        dir.to_path_buf()
+    };
+    train_dqn::load_policy(&dir, env)
+}
+
+/// The first `a.frames` game frames (as `env` shows them) while `policy` plays greedily through
+/// its pipeline on top of `env`; a [`Tap`] under the pipeline keeps every frame it passes up.
+fn played(
+    env: Box<dyn Env>,
+    policy: &DqnPolicy,
+    pipe: train_dqn::Pipeline,
+    a: &RenderArgs,
+) -> Result<Vec<Image>> {
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let tap = Tap {
+        inner: env,
+        seen: seen.clone(),
+    };
+    let mut agent = train_dqn::stack_on(Box::new(tap), pipe, false)?;
+    let (mut obs, _) = agent.reset(Some(a.seed))?;
+    while seen.lock().expect("one thread").len() < a.frames {
+        let action = Action::Discrete(policy.act(&obs)?);
+        let step = agent.step(&action)?;
+        obs = if step.terminated || step.truncated {
+            agent.reset(None)?.0
+        } else {
+            step.obs
+        };
+    }
+    let mut frames = std::mem::take(&mut *seen.lock().expect("one thread"));
+    frames.truncate(a.frames);
+    Ok(frames)
+}
+
+/// Passes an env through and keeps a copy of every image observation it returns.
+struct Tap {
+    inner: Box<dyn Env>,
+    seen: Arc<Mutex<Vec<Image>>>,
+}
+
+impl Tap {
+    fn keep(&self, obs: &Obs) {
+        if let Some(img) = obs.as_image() {
+            self.seen.lock().expect("one thread").push(img.clone());
+        }
+    }
+}
+
+impl Env for Tap {
+    fn reset(&mut self, seed: Option<u64>) -> serl_envs::Result<(Obs, Info)> {
+        let (obs, info) = self.inner.reset(seed)?;
+        self.keep(&obs);
+        Ok((obs, info))
+    }
+    fn step(&mut self, action: &Action) -> serl_envs::Result<Step> {
+        let step = self.inner.step(action)?;
+        self.keep(&step.obs);
+        Ok(step)
+    }
+    fn observation_space(&self) -> &Space {
+        self.inner.observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        self.inner.action_space()
+    }
+    fn id(&self) -> &str {
+        self.inner.id()
+    }
 }
 
 /// Images of one size side by side with a 4-px white gap.

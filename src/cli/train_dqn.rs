@@ -24,7 +24,7 @@ use std::path::Path;
 use std::time::Instant;
 
 /// The frame side, frames stacked and actions kept (None: all) of `--dqn-preset`.
-fn pipeline(a: &TrainArgs, id: &str) -> Result<(usize, usize, Option<usize>)> {
+fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
     match a.dqn_preset.as_deref() {
         None => Ok((a.screen, a.stack, None)),
         Some("radial") => Ok((84, 1, radial_actions(id))),
@@ -44,12 +44,19 @@ fn radial_actions(id: &str) -> Option<usize> {
 
 /// The ALE stack of the arcade games for DQN: `actions` kept (None: all), frames resized to
 /// `screen`², `frames` stacked, rewards clipped to ±1 when `clip`.
-fn stack(
-    env: &EnvArgs,
-    (screen, frames, actions): (usize, usize, Option<usize>),
+fn stack(env: &EnvArgs, pipe: Pipeline, clip: bool) -> Result<Box<dyn Env>> {
+    stack_on(make_with(&env.env, &parse_kwargs(&env.set)?)?, pipe, clip)
+}
+
+/// The frame side, the frames stacked and the actions kept (None: all) of a DQN pipeline.
+pub type Pipeline = (usize, usize, Option<usize>);
+
+/// [`stack`] around an env already made (the raw game, or the game at an evolution stage).
+pub fn stack_on(
+    env: Box<dyn Env>,
+    (screen, frames, actions): Pipeline,
     clip: bool,
 ) -> Result<Box<dyn Env>> {
-    let env = make_with(&env.env, &parse_kwargs(&env.set)?)?;
     let env: Box<dyn Env> = match actions {
         Some(n) => Box::new(RestrictActions::new(env, n)?),
         None => env,
@@ -197,10 +204,9 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// `serl-bench eval --policy DIR` on a Q-network: greedy returns on the pipeline it was trained
-/// with (from its meta), and with `--attack-eps` (pixel units / 255; default RADIAL's 3/255)
-/// the return under a 10-step PGD attack.
-pub fn eval(dir: &Path, env: &EnvArgs, episodes: usize, seed: u64, eps: Option<f32>) -> Result<()> {
+/// A Q-network written by `train --algo dqn|radial-dqn` and the pipeline it was trained with
+/// (from its meta); a policy trained on another game than `env` is refused.
+pub fn load_policy(dir: &Path, env: &str) -> Result<(DqnPolicy, Pipeline)> {
     let (policy, meta) = DqnPolicy::load(dir)?;
     let pipe = (
         meta["screen"]
@@ -211,15 +217,23 @@ pub fn eval(dir: &Path, env: &EnvArgs, episodes: usize, seed: u64, eps: Option<f
             .context("the policy's meta has no stack")? as usize,
         meta["kept_actions"].as_u64().map(|n| n as usize),
     );
-    let mut e = stack(env, pipe, false)?;
+    let id = serl_envs::spec(env)?.id;
     let trained_on = meta["env"].as_str().unwrap_or("");
-    if !trained_on.is_empty() && trained_on != e.id() {
+    if !trained_on.is_empty() && trained_on != id {
         bail!(
-            "the policy in {} was trained on {trained_on}, not {}",
-            dir.display(),
-            e.id()
+            "the policy in {} was trained on {trained_on}, not {id}",
+            dir.display()
         );
     }
+    Ok((policy, pipe))
+}
+
+/// `serl-bench eval --policy DIR` on a Q-network: greedy returns on the pipeline it was trained
+/// with (from its meta), and with `--attack-eps` (pixel units / 255; default RADIAL's 3/255)
+/// the return under a 10-step PGD attack.
+pub fn eval(dir: &Path, env: &EnvArgs, episodes: usize, seed: u64, eps: Option<f32>) -> Result<()> {
+    let (policy, pipe) = load_policy(dir, &env.env)?;
+    let mut e = stack(env, pipe, false)?;
     let eps = eps.unwrap_or(RadialConfig::default().eps);
     if !(eps.is_finite() && eps >= 0.0) {
         bail!("--attack-eps must be finite and ≥ 0, got {eps}");

@@ -17,10 +17,12 @@ pub enum ZooError {
     Evo(#[from] serl_evolutions::EvoError),
     #[error(transparent)]
     Env(#[from] serl_envs::EnvError),
-    #[error("{context}: {source}")]
+    /// The I/O error is part of the message, not a `source()`: a caller printing the chain
+    /// (anyhow's `{:#}`) would print it twice.
+    #[error("{context}: {cause}")]
     Io {
         context: String,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
@@ -29,5 +31,5 @@ pub type Result<T, E = ZooError> = std::result::Result<T, E>;
 /// Wraps an I/O error with what was being done.
 pub fn io(context: impl Into<String>) -> impl FnOnce(std::io::Error) -> ZooError {
     let context = context.into();
-    move |source| ZooError::Io { context, source }
+    move |cause| ZooError::Io { context, cause }
 }

@@ -260,7 +260,7 @@ fn link_new(path: &Path, owner: &LockOwner) -> Result<bool> {
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
         Err(e) => Err(ZooError::Io {
             context: format!("taking the lock {}", path.display()),
-            source: e,
+            cause: e,
         }),
     }
 }
