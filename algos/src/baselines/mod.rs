@@ -88,14 +88,21 @@ impl Meta {
         self.v[key]
             .as_u64()
             .map(|x| x as usize)
-            .ok_or_else(|| self.error(format!("no {key}")))
+            .ok_or_else(|| self.missing(key))
     }
     /// The number `key`.
     pub fn f32(&self, key: &str) -> Result<f32> {
         self.v[key]
             .as_f64()
             .map(|x| x as f32)
-            .ok_or_else(|| self.error(format!("no {key}")))
+            .ok_or_else(|| self.missing(key))
+    }
+    /// A number this build writes is absent: the file comes from an older build (or was edited).
+    fn missing(&self, key: &str) -> AlgoError {
+        self.error(format!(
+            "no number `{key}`: written by an older version of serl-bench (or edited); rerun it into \
+             a new folder, or delete the run folder"
+        ))
     }
     /// The field `key` deserialised.
     pub fn field<T: serde::de::DeserializeOwned>(&self, key: &str) -> Result<T> {
