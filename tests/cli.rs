@@ -351,6 +351,26 @@ fn train_dqn_on_pong_writes_its_run_folder() {
         }
         assert!(!r.join("frame-00040.png").exists());
     }
+    // The random floor through the same pipeline, in eval and in the run's summary.
+    let o = bin()
+        .args(["eval", "--random", "--env", "pong", "--episodes", "1"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let m = e["mean_return"].as_f64().unwrap();
+    assert!(
+        (-21.0..=21.0).contains(&m) && e["policy"] == "random",
+        "{e}"
+    );
+    assert_eq!(s["random_returns"].as_array().unwrap().len(), 1, "{s}");
+    fails_with(
+        &["eval", "--random", "--env", "hopper"],
+        "vector observations",
+    );
+    let o = bin().args(["eval", "--env", "pong"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "a usage error");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--policy"));
     let (o, r) = (out.to_str().unwrap(), dir.join("freeway"));
     fails_with(
         &[

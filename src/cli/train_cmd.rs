@@ -34,10 +34,10 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 10)]
     pub eval_episodes: usize,
     /// DQN: the side of the square grey frame the agent sees (AtariPreprocessing's screen_size).
-    #[arg(long, default_value_t = 42)]
+    #[arg(long, default_value_t = super::train_dqn::DEFAULT_SCREEN)]
     pub screen: usize,
     /// DQN: frames stacked into one observation.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = super::train_dqn::DEFAULT_STACK)]
     pub stack: usize,
     /// DQN: `radial` takes RADIAL-DQN's observation and actions (one 84×84 frame, no stack; the
     /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack.
@@ -57,8 +57,13 @@ pub struct TrainArgs {
 #[derive(Args, Debug)]
 pub struct EvalArgs {
     /// A policy folder written by `serl-bench train` (its `policy/` subfolder, or the run folder).
-    #[arg(long)]
-    pub policy: PathBuf,
+    #[arg(long, required_unless_present = "random")]
+    pub policy: Option<PathBuf>,
+    /// Uniformly random actions instead of a policy, on an arcade game through the default DQN
+    /// pipeline (42×42 grey, 4 frames, frame skip 4, no-op reset; rewards unclipped): the floor
+    /// trained scores are read against.
+    #[arg(long, conflicts_with = "policy")]
+    pub random: bool,
     #[command(flatten)]
     pub env: EnvArgs,
     #[arg(long, default_value_t = 10)]
@@ -200,16 +205,19 @@ pub fn train(a: &TrainArgs) -> Result<()> {
 }
 
 pub fn eval(a: &EvalArgs) -> Result<()> {
-    for dir in [a.policy.join("policy"), a.policy.clone()] {
+    let Some(policy) = &a.policy else {
+        return super::train_dqn::eval_random(&a.env, a.episodes, a.seed);
+    };
+    for dir in [policy.join("policy"), policy.clone()] {
         if dir.join("net.json").is_file() {
             return super::train_dqn::eval(&dir, &a.env, a.episodes, a.seed, a.attack_eps);
         }
     }
     let mut env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
-    let dir = if a.policy.join("policy").join("policy.json").is_file() {
-        a.policy.join("policy")
+    let dir = if policy.join("policy").join("policy.json").is_file() {
+        policy.join("policy")
     } else {
-        a.policy.clone()
+        policy.clone()
     };
     let policy = PpoPolicy::load(
         &dir,

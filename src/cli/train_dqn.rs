@@ -23,6 +23,10 @@ use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
+/// The default frame side (`--screen`) and frames stacked (`--stack`): docs/games/README.md.
+pub const DEFAULT_SCREEN: usize = 42;
+pub const DEFAULT_STACK: usize = 4;
+
 /// The frame side, frames stacked and actions kept (None: all) of `--dqn-preset`.
 fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
     match a.dqn_preset.as_deref() {
@@ -190,10 +194,12 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     policy.save(&a.out.join("policy"), meta)?;
     let mut clean = stack(&a.env, pipe, false)?;
     let returns = pixel_attack::evaluate(&policy, clean.as_mut(), a.eval_episodes, 1000, None)?;
-    let mean = returns.iter().sum::<f64>() / returns.len().max(1) as f64;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let random = random_returns(clean.as_mut(), a.eval_episodes, 1000)?;
     // A resumed run's wall time is this process's, its replay included.
     let summary = serde_json::json!({"algo": a.algo, "env": env.id(), "steps": a.steps, "seed": a.seed,
-        "final_return": mean, "eval_returns": returns, "wall_s": wall, "resumed": resumed,
+        "final_return": mean(&returns), "eval_returns": returns,
+        "random_return": mean(&random), "random_returns": random, "wall_s": wall, "resumed": resumed,
         "env_steps_per_sec": (a.steps as f64 - from as f64) / wall});
     std::fs::write(
         a.out.join("summary.json"),
@@ -201,6 +207,51 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     )?;
     train_checkpoint::remove(&ck)?;
     println!("{summary}");
+    Ok(())
+}
+
+/// The returns of uniformly random actions through the same pipeline and reset seeds as the
+/// greedy evaluation ([`pixel_attack::evaluate`]): the floor a trained policy is read against.
+fn random_returns(env: &mut dyn Env, episodes: usize, seed: u64) -> Result<Vec<f64>> {
+    use rand::SeedableRng;
+    let mut out = Vec::with_capacity(episodes);
+    for e in 0..episodes as u64 {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed + e);
+        env.reset(Some(seed + e))?;
+        let mut ret = 0.0;
+        loop {
+            let s = env.step(&env.action_space().sample_action(&mut rng))?;
+            ret += s.reward;
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+        out.push(ret);
+    }
+    Ok(out)
+}
+
+/// `serl-bench eval --random --env GAME`: [`random_returns`] through the default pipeline.
+pub fn eval_random(env: &EnvArgs, episodes: usize, seed: u64) -> Result<()> {
+    let probe = make_with(&env.env, &parse_kwargs(&env.set)?)?;
+    if probe
+        .observation_space()
+        .as_box()
+        .is_none_or(|b| b.shape.len() != 3)
+    {
+        bail!(
+            "--random plays an arcade game; {} has vector observations",
+            probe.id()
+        );
+    }
+    let mut e = stack_on(probe, (DEFAULT_SCREEN, DEFAULT_STACK, None), false)?;
+    let returns = random_returns(e.as_mut(), episodes, seed)?;
+    let mean = returns.iter().sum::<f64>() / returns.len().max(1) as f64;
+    println!(
+        "{}",
+        serde_json::json!({"env": e.id(), "episodes": episodes, "policy": "random",
+            "mean_return": mean, "returns": returns})
+    );
     Ok(())
 }
 
