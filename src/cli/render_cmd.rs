@@ -48,11 +48,7 @@ pub fn run(a: &RenderArgs) -> Result<()> {
         bail!("--frames and --every must be ≥ 1");
     }
     let env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
-    if env
-        .observation_space()
-        .as_box()
-        .is_none_or(|b| b.shape.len() != 3)
-    {
+    if !train_dqn::has_frames(env.as_ref()) {
         bail!(
             "{} has vector observations: `env render` draws image observations (the arcade games)",
             env.id()

@@ -231,14 +231,17 @@ fn random_returns(env: &mut dyn Env, episodes: usize, seed: u64) -> Result<Vec<f
     Ok(out)
 }
 
+/// Whether `env` shows image observations (H × W × C), as the arcade games do.
+pub fn has_frames(env: &dyn Env) -> bool {
+    env.observation_space()
+        .as_box()
+        .is_some_and(|b| b.shape.len() == 3)
+}
+
 /// `serl-bench eval --random --env GAME`: [`random_returns`] through the default pipeline.
 pub fn eval_random(env: &EnvArgs, episodes: usize, seed: u64) -> Result<()> {
     let probe = make_with(&env.env, &parse_kwargs(&env.set)?)?;
-    if probe
-        .observation_space()
-        .as_box()
-        .is_none_or(|b| b.shape.len() != 3)
-    {
+    if !has_frames(probe.as_ref()) {
         bail!(
             "--random plays an arcade game; {} has vector observations",
             probe.id()
