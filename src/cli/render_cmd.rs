@@ -110,12 +110,8 @@ fn random(env: &mut dyn Env, a: &RenderArgs) -> Result<Vec<Image>> {
 
 /// The policy folder (a run folder or its `policy/`) and its pipeline.
 fn load(dir: &Path, env: &str) -> Result<(DqnPolicy, train_dqn::Pipeline)> {
-    let dir = if dir.join("policy/net.json").is_file() {
-        dir.join("policy")
-    } else {
-        dir.to_path_buf()
-    };
-    train_dqn::load_policy(&dir, env)
+    let q = train_dqn::q_network_dir(dir).unwrap_or_else(|| dir.to_path_buf());
+    train_dqn::load_policy(&q, env)
 }
 
 /// The first `a.frames` game frames (as `env` shows them) while `policy` plays greedily through

@@ -208,10 +208,8 @@ pub fn eval(a: &EvalArgs) -> Result<()> {
     let Some(policy) = &a.policy else {
         return super::train_dqn::eval_random(&a.env, a.episodes, a.seed);
     };
-    for dir in [policy.join("policy"), policy.clone()] {
-        if dir.join("net.json").is_file() {
-            return super::train_dqn::eval(&dir, &a.env, a.episodes, a.seed, a.attack_eps);
-        }
+    if let Some(dir) = super::train_dqn::q_network_dir(policy) {
+        return super::train_dqn::eval(&dir, &a.env, a.episodes, a.seed, a.attack_eps);
     }
     let mut env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
     let dir = if policy.join("policy").join("policy.json").is_file() {

@@ -110,10 +110,10 @@ fn config(a: &TrainArgs) -> Result<DqnConfig> {
     serde_json::from_value(v).context("--dqn: a value of the wrong type")
 }
 
-/// The training checkpoint of `a.out` (module doc) and whether the run resumes from it; a
-/// checkpoint of another command (its config.json differs) is refused before anything is
-/// overwritten.
-fn checkpoint(a: &TrainArgs, config: &serde_json::Value) -> Result<(TrainCheckpoint, bool)> {
+/// The training checkpoint of `a.out` (module doc) and, when the run resumes from it, the step
+/// it resumes at (0 if unreadable: the trainer then says why); a checkpoint of another command
+/// (its config.json differs) is refused before anything is overwritten.
+fn checkpoint(a: &TrainArgs, config: &serde_json::Value) -> Result<(TrainCheckpoint, Option<u64>)> {
     if a.checkpoint_every == 0 {
         bail!("--checkpoint-every must be ≥ 1");
     }
@@ -121,26 +121,26 @@ fn checkpoint(a: &TrainArgs, config: &serde_json::Value) -> Result<(TrainCheckpo
         dir: a.out.join("checkpoint"),
         every: a.checkpoint_every * 2048,
     };
-    let resumed = ck.exists();
-    if resumed {
-        let old: Option<serde_json::Value> = std::fs::read(a.out.join("config.json"))
-            .ok()
-            .and_then(|t| serde_json::from_slice(&t).ok());
-        if old.as_ref() != Some(config) {
-            bail!(
-                "{} holds the checkpoint of another run (its config.json differs from this \
-                 command's); choose another --out or delete it",
-                a.out.display()
-            );
-        }
-        let at = train_checkpoint::peek(&ck).and_then(|v| v["steps"].as_u64());
-        eprintln!(
-            "resuming from the training checkpoint in {} at step {} (replaying its actions first)",
-            ck.dir.display(),
-            at.map_or("?".into(), |s| s.to_string())
+    if !ck.exists() {
+        return Ok((ck, None));
+    }
+    let old: Option<serde_json::Value> = std::fs::read(a.out.join("config.json"))
+        .ok()
+        .and_then(|t| serde_json::from_slice(&t).ok());
+    if old.as_ref() != Some(config) {
+        bail!(
+            "{} holds the checkpoint of another run (its config.json differs from this \
+             command's); choose another --out or delete it",
+            a.out.display()
         );
     }
-    Ok((ck, resumed))
+    let at = train_checkpoint::peek(&ck).and_then(|v| v["steps"].as_u64());
+    eprintln!(
+        "resuming from the training checkpoint in {} at step {} (replaying its actions first)",
+        ck.dir.display(),
+        at.map_or("?".into(), |s| s.to_string())
+    );
+    Ok((ck, Some(at.unwrap_or(0))))
 }
 
 pub fn train(a: &TrainArgs) -> Result<()> {
@@ -152,7 +152,7 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let cfg = config(a)?;
     let config = serde_json::json!({"algo": a.algo, "env": env.id(), "env_kwargs": a.env.set,
         "screen": pipe.0, "stack": pipe.1, "kept_actions": pipe.2, "dqn_preset": a.dqn_preset, "dqn": cfg});
-    let (ck, resumed) = checkpoint(a, &config)?;
+    let (ck, resumed_at) = checkpoint(a, &config)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     std::fs::write(
         a.out.join("config.json"),
@@ -173,9 +173,6 @@ pub fn train(a: &TrainArgs) -> Result<()> {
         ck: &ck,
         run: config.clone(),
     };
-    let from = train_checkpoint::peek(&ck)
-        .and_then(|v| v["steps"].as_u64())
-        .unwrap_or(0);
     let policy = dqn::train_resumable(env.as_mut(), &cfg, &run, &mut |r| {
         bar.set_position(r.step as u64);
         last = r.episodic_return.unwrap_or(last);
@@ -194,13 +191,12 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     policy.save(&a.out.join("policy"), meta)?;
     let mut clean = stack(&a.env, pipe, false)?;
     let returns = pixel_attack::evaluate(&policy, clean.as_mut(), a.eval_episodes, 1000, None)?;
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let random = random_returns(clean.as_mut(), a.eval_episodes, 1000)?;
     // A resumed run's wall time is this process's, its replay included.
     let summary = serde_json::json!({"algo": a.algo, "env": env.id(), "steps": a.steps, "seed": a.seed,
         "final_return": mean(&returns), "eval_returns": returns,
-        "random_return": mean(&random), "random_returns": random, "wall_s": wall, "resumed": resumed,
-        "env_steps_per_sec": (a.steps as f64 - from as f64) / wall});
+        "random_return": mean(&random), "random_returns": random, "wall_s": wall, "resumed": resumed_at.is_some(),
+        "env_steps_per_sec": (a.steps as f64 - resumed_at.unwrap_or(0) as f64) / wall});
     std::fs::write(
         a.out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
@@ -231,6 +227,18 @@ fn random_returns(env: &mut dyn Env, episodes: usize, seed: u64) -> Result<Vec<f
     Ok(out)
 }
 
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// The folder holding a Q-network under `path`: a `train --algo dqn` run folder's `policy/`, or
+/// `path` itself; None when neither holds one.
+pub fn q_network_dir(path: &Path) -> Option<std::path::PathBuf> {
+    [path.join("policy"), path.to_path_buf()]
+        .into_iter()
+        .find(|d| d.join("net.json").is_file())
+}
+
 /// Whether `env` shows image observations (H × W × C), as the arcade games do.
 pub fn has_frames(env: &dyn Env) -> bool {
     env.observation_space()
@@ -249,11 +257,10 @@ pub fn eval_random(env: &EnvArgs, episodes: usize, seed: u64) -> Result<()> {
     }
     let mut e = stack_on(probe, (DEFAULT_SCREEN, DEFAULT_STACK, None), false)?;
     let returns = random_returns(e.as_mut(), episodes, seed)?;
-    let mean = returns.iter().sum::<f64>() / returns.len().max(1) as f64;
     println!(
         "{}",
         serde_json::json!({"env": e.id(), "episodes": episodes, "policy": "random",
-            "mean_return": mean, "returns": returns})
+            "mean_return": mean(&returns), "returns": returns})
     );
     Ok(())
 }
@@ -305,7 +312,6 @@ pub fn eval(dir: &Path, env: &EnvArgs, episodes: usize, seed: u64, eps: Option<f
     } else {
         None
     };
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     println!(
         "{}",
         serde_json::json!({"env": e.id(), "episodes": episodes, "mean_return": mean(&clean),

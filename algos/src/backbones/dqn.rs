@@ -676,7 +676,9 @@ fn train_loop(
             argmax(&combine(l.tape_act.output(), a, cfg.dueling))
         };
         let ended = env_step(env, &mut rb, &mut ep, action)?;
-        pending.push(action);
+        if ck.is_some() {
+            pending.push(action); // the actions since the last checkpoint, for its record
+        }
         if step >= cfg.learning_starts && step % cfg.train_freq == 0 && rb.len > cfg.n_step {
             let eps = cfg
                 .radial
