@@ -41,6 +41,14 @@ fn td3_bc_iterations(c: &mut Criterion) {
     for (name, base) in [
         ("plain", Td3BcConfig::default()),
         ("lapse_smoothing", lapse_td3_bc()),
+        // The `paper` preset's β = 0: behaviour cloning + smoothing, no critic trained.
+        (
+            "lapse_bc_alpha0",
+            Td3BcConfig {
+                alpha: 0.0,
+                ..lapse_td3_bc()
+            },
+        ),
     ] {
         let cfg = Td3BcConfig {
             iterations: 100,

@@ -8,7 +8,8 @@
 //! - Eq. 6–7 (§3.2): the reported β_1 = 0 and β_2 = 2.5 (1 − e^{−0.5}) = 0.98367;
 //! - Eq. 8 (§3.3): the saved ensembles act as κ_{n+1} · π^recon_{n+1}(s) + (1 − κ_{n+1}) ·
 //!   π^off_{n+1}(s), recursively (π^recon_2 = π_1 ∘ g_1), and their member weights are Eq. 43's
-//!   c = (κ_1 κ_2, (1 − κ_1) κ_2, 1 − κ_2) (appendix D.3).
+//!   c = (κ_1 κ_2, (1 − κ_1) κ_2, 1 − κ_2) (appendix D.3);
+//! - with `lapse.copies = 2`, g_n and π^off act as the mean of their two trainings.
 mod support;
 
 use serde_json::Value;
@@ -165,7 +166,7 @@ fn acting_equals_the_burn_networks(seed_dir: &Path) {
     }
     for (k, st) in p.stages.iter().enumerate() {
         for s in observations(st.obs_dim) {
-            if let Some(off) = &st.offline {
+            for off in st.offline.iter().flat_map(|o| o.members()) {
                 let x: Vec<f32> = (0..s.len())
                     .map(|j| (s[j] as f32 - off.mean[j]) / off.std[j])
                     .collect();
@@ -177,7 +178,7 @@ fn acting_equals_the_burn_networks(seed_dir: &Path) {
                     .collect();
                 near(&off.act(&s), &burn, &format!("π^off_{}", k + 1));
             }
-            if let Some(g) = &st.recon {
+            for g in st.recon.iter().flat_map(|g| g.members()) {
                 let x: Vec<f32> = (0..s.len())
                     .map(|j| ((s[j] - g.in_mean[j] as f64) / g.in_std[j] as f64) as f32)
                     .collect();
@@ -195,6 +196,26 @@ fn acting_equals_the_burn_networks(seed_dir: &Path) {
                     .collect();
                 near(&got, &burn, &format!("g_{k}"));
             }
+        }
+    }
+}
+
+/// With `lapse.copies = 2` every stage keeps two different trainings of g_n and of π^off, and
+/// each component acts with their mean (`lapse::seed_average`).
+fn copies_act_with_their_average(seed_dir: &Path) {
+    let p = LapsePolicy::load(&seed_dir.join("policy-stage-2")).unwrap();
+    for (k, st) in p.stages.iter().enumerate() {
+        let (g, off) = (st.recon.as_ref().unwrap(), st.offline.as_ref().unwrap());
+        assert_eq!((g.copies(), off.copies()), (2, 2), "stage {}", k + 1);
+        let s = &observations(st.obs_dim)[1];
+        let [a, b] = [0, 1].map(|i| off.members()[i].act(s));
+        assert_ne!(a, b, "π^off_{}'s copies were trained alike", k + 1);
+        let mean: Vec<f32> = a.iter().zip(&b).map(|(x, y)| (x + y) / 2.0).collect();
+        blended(&off.act(s), &mean, &mean, 1.0, "π^off's average");
+        let [x, y] = [0, 1].map(|i| g.members()[i].reconstruct(s).unwrap());
+        assert_ne!(x, y, "g_{k}'s copies were trained alike");
+        for (got, (u, v)) in g.reconstruct(s).unwrap().iter().zip(x.iter().zip(&y)) {
+            close(*got, (u + v) / 2.0, 1e-12, "ĝ's average");
         }
     }
 }
@@ -223,6 +244,9 @@ fn a_quick_run_follows_the_equations() {
             "lapse.kappa_executed=false",
             "--set",
             "lapse.blend=\"mean\"",
+            // Two seed-averaged copies of g_n and π^off per stage (an option of ours).
+            "--set",
+            "lapse.copies=2",
         ],
     );
     ok(&o);
@@ -231,6 +255,7 @@ fn a_quick_run_follows_the_equations() {
     kappa_and_beta_of_every_stage(&r);
     ensembles_blend_per_eq_8(&out.join("seed-0"), &r);
     acting_equals_the_burn_networks(&out.join("seed-0"));
+    copies_act_with_their_average(&out.join("seed-0"));
     println!("quick run and checks {:.1} s", t0.elapsed().as_secs_f64());
     let _ = std::fs::remove_dir_all(out);
     let _ = std::fs::remove_dir_all(cache);

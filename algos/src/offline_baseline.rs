@@ -33,8 +33,12 @@ pub fn adapt(
     )?;
     let mut report = BTreeMap::new();
     if let Some(l) = log.last() {
-        report.insert("offline/critic_loss".into(), l.critic_loss as f64);
-        report.insert("offline/bc_loss".into(), l.bc_loss as f64);
+        report.extend(
+            l.report()
+                .into_iter()
+                .filter(|(k, _)| *k != "offline/smoothing_loss")
+                .map(|(k, v)| (k.to_string(), v)),
+        );
     }
     Ok((policy, report))
 }

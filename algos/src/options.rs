@@ -266,6 +266,11 @@ impl Options for LapseConfig {
                 "string",
                 "members' actions: `mean` (Eq. 8) or `mode` (heaviest member)",
             ),
+            OptionHelp::new(
+                "copies",
+                "integer",
+                "trainings of g_n and π^off per stage, averaged (1 = paper)",
+            ),
         ];
         v.extend(nested("recon", ReconConfig::help()));
         v.extend(nested("offline", Td3BcConfig::help()));

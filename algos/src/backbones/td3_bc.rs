@@ -245,6 +245,22 @@ pub struct Td3BcLogRow {
     pub smoothing_loss: f32,
 }
 
+impl Td3BcLogRow {
+    /// `offline/critic_loss`, `offline/bc_loss` and `offline/smoothing_loss` for a stage report,
+    /// leaving out the critic's when no critic was trained (α = 0: NaN in the log).
+    pub fn report(&self) -> Vec<(&'static str, f64)> {
+        [
+            ("offline/critic_loss", self.critic_loss),
+            ("offline/bc_loss", self.bc_loss),
+            ("offline/smoothing_loss", self.smoothing_loss),
+        ]
+        .into_iter()
+        .filter(|(_, v)| !v.is_nan())
+        .map(|(k, v)| (k, v as f64))
+        .collect()
+    }
+}
+
 /// Refuses inconsistent or non-finite data and settings that cannot train.
 fn check_inputs(data: &Transitions, cfg: &Td3BcConfig) -> Result<()> {
     let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
@@ -467,6 +483,17 @@ fn td_target(
         .collect()
 }
 
+/// With α = 0 the actor loss is λ·Q with λ = 0: the critics never reach the actor, so training
+/// them is wasted work (two thirds of an iteration). The critic-free path skips them but still
+/// draws [`td_target`]'s `n` noise samples, so that the random stream — and with it every batch
+/// and smoothing perturbation — is the one the full path draws; the actor it returns is the full
+/// path's bit for bit (tested), while the logged critic loss is NaN (no critic was trained).
+fn skip_td_target_noise(n: usize, rng: &mut StdRng) {
+    for _ in 0..n {
+        let _: f32 = StandardNormal.sample(rng);
+    }
+}
+
 /// The critic step: Σ_i MSE(Q_i(s, a), y) and one Adam step of both critics; returns the loss.
 fn critic_step(nets: &mut [Learner; 3], b: &Batch, y: &[f32], lr: f64) -> f32 {
     let (od, ad) = (nets[0].net.input_size(), nets[0].net.output_size());
@@ -492,6 +519,7 @@ fn actor_step(
     cfg: &Td3BcConfig,
     ctx: &mut ActorCtx,
     rng: &mut StdRng,
+    critic_free: bool,
 ) -> Td3BcLogRow {
     let (od, ad, ma) = (ctx.od, ctx.ad, ctx.max_action);
     let smooth = cfg.smoothing_weight > 0.0 && cfg.smoothing_samples > 0;
@@ -511,11 +539,6 @@ fn actor_step(
     let rows = x.len() / od;
     actor.net.forward_tape(&x, rows, &mut actor.tape);
     let pi: Vec<f32> = actor.tape.output().iter().map(|p| p.tanh() * ma).collect();
-    let sa = concat_rows(&b.s, &pi[..b.rows * ad], od, ad);
-    q1.net.forward_tape(&sa, b.rows, &mut q1.tape);
-    let q = q1.tape.output();
-    let lambda = cfg.alpha / (q.iter().map(|v| v.abs()).sum::<f32>() / b.rows as f32).max(1e-6);
-    let q_mean = q.iter().sum::<f32>() / b.rows as f32;
     let n_act = (b.rows * ad) as f32;
     let bc = pi[..b.rows * ad]
         .iter()
@@ -523,21 +546,31 @@ fn actor_step(
         .map(|(p, a)| (p - a).powi(2))
         .sum::<f32>()
         / n_act;
-    // ∂L/∂π: through Q_1 (−λ/B per row) and the BC term.
-    let dq = vec![-lambda / b.rows as f32; b.rows];
-    let d_sa = q1
-        .net
-        .backward(&q1.tape, &dq, None, true)
-        .expect("input gradient");
     let mut d_pi = vec![0f32; rows * ad];
-    for i in 0..b.rows {
-        for d in 0..ad {
-            let j = i * ad + d;
-            d_pi[j] = d_sa[i * (od + ad) + od + d] + 2.0 * (pi[j] - b.a[j]) / n_act;
+    for j in 0..b.rows * ad {
+        d_pi[j] = 2.0 * (pi[j] - b.a[j]) / n_act;
+    }
+    let (mut q, mut lambda, mut q_term) = (Vec::new(), 0.0, 0.0);
+    if !critic_free {
+        // ∂L/∂π through Q_1: −λ/B per row.
+        let sa = concat_rows(&b.s, &pi[..b.rows * ad], od, ad);
+        q1.net.forward_tape(&sa, b.rows, &mut q1.tape);
+        q = q1.tape.output().to_vec();
+        lambda = cfg.alpha / (q.iter().map(|v| v.abs()).sum::<f32>() / b.rows as f32).max(1e-6);
+        q_term = -lambda * (q.iter().sum::<f32>() / b.rows as f32);
+        let dq = vec![-lambda / b.rows as f32; b.rows];
+        let d_sa = q1
+            .net
+            .backward(&q1.tape, &dq, None, true)
+            .expect("input gradient");
+        for i in 0..b.rows {
+            for d in 0..ad {
+                d_pi[i * ad + d] += d_sa[i * (od + ad) + od + d];
+            }
         }
     }
     let mut row = Td3BcLogRow {
-        actor_loss: -lambda * q_mean + bc,
+        actor_loss: q_term + bc,
         bc_loss: bc,
         ..Default::default()
     };
@@ -557,7 +590,8 @@ fn actor_step(
     }
     if let Some(term) = ctx.term.as_deref_mut() {
         let mut critic = |a: &[f32]| q1.net.forward(&concat_rows(&b.s, a, od, ad), b.rows);
-        let (value, grad) = term.value_and_grad(&b.idx, &pi[..b.rows * ad], q, lambda, &mut critic);
+        let (value, grad) =
+            term.value_and_grad(&b.idx, &pi[..b.rows * ad], &q, lambda, &mut critic);
         d_pi[..b.rows * ad]
             .iter_mut()
             .zip(&grad)
@@ -623,6 +657,22 @@ pub fn train_with(
     log_every: usize,
     on_log: &mut dyn FnMut(&Td3BcLogRow),
 ) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
+    train_inner(data, max_action, cfg, term, log_every, on_log, true)
+}
+
+/// [`train_with`]; `critic_free` lets α = 0 without an extra actor term skip the critics (see
+/// [`skip_td_target_noise`]); false trains them anyway, which the tests use to show both paths
+/// give the same actor bit for bit.
+#[allow(clippy::too_many_arguments)]
+fn train_inner(
+    data: &Transitions,
+    max_action: f32,
+    cfg: &Td3BcConfig,
+    term: Option<&mut dyn ActorTerm>,
+    log_every: usize,
+    on_log: &mut dyn FnMut(&Td3BcLogRow),
+    critic_free: bool,
+) -> Result<(Td3BcPolicy, Vec<Td3BcLogRow>)> {
     check_inputs(data, cfg)?;
     let _ftz = dense::FlushSubnormals::new();
     let (n, od, ad) = (data.len(), data.obs_dim, data.act_dim);
@@ -639,6 +689,7 @@ pub fn train_with(
         term,
     };
     let rows = cfg.batch_size.min(n);
+    let critic_free = critic_free && cfg.alpha == 0.0 && ctx.term.is_none();
     let (mut log, mut last) = (Vec::new(), Td3BcLogRow::default());
     for it in 1..=cfg.iterations {
         let idx: Vec<usize> = (0..rows).map(|_| rng.random_range(0..n)).collect();
@@ -659,10 +710,15 @@ pub fn train_with(
                 .collect(),
             idx,
         };
-        let y = td_target(&nets, &b, cfg, max_action, &mut rng);
-        last.critic_loss = critic_step(&mut nets, &b, &y, cfg.learning_rate);
+        if critic_free {
+            skip_td_target_noise(rows * ad, &mut rng);
+            last.critic_loss = f32::NAN;
+        } else {
+            let y = td_target(&nets, &b, cfg, max_action, &mut rng);
+            last.critic_loss = critic_step(&mut nets, &b, &y, cfg.learning_rate);
+        }
         if it % cfg.policy_freq == 0 {
-            let row = actor_step(&mut nets, &b, cfg, &mut ctx, &mut rng);
+            let row = actor_step(&mut nets, &b, cfg, &mut ctx, &mut rng, critic_free);
             (last.actor_loss, last.bc_loss, last.smoothing_loss) =
                 (row.actor_loss, row.bc_loss, row.smoothing_loss);
             for l in &mut nets {
@@ -690,4 +746,54 @@ pub fn evaluate(
     seed: u64,
 ) -> Result<Vec<f64>> {
     super::evaluate_with(env, episodes, seed, &mut |v| policy.act(v))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn toy() -> Transitions {
+        let (n, od, ad) = (64, 3, 2);
+        let f = |i: usize, j: usize| ((i * 7 + j * 3) as f32 * 0.37).sin();
+        Transitions {
+            obs_dim: od,
+            act_dim: ad,
+            obs: (0..n * od).map(|k| f(k / od, k % od)).collect(),
+            actions: (0..n * ad).map(|k| 0.8 * f(k / ad + 1, k % ad)).collect(),
+            rewards: (0..n).map(|i| f(i, 9)).collect(),
+            next_obs: (0..n * od).map(|k| f(k / od + 1, k % od)).collect(),
+            terminals: (0..n)
+                .map(|i| if i % 16 == 15 { 1.0 } else { 0.0 })
+                .collect(),
+        }
+    }
+
+    /// α = 0 skips the critics and still returns the actor that training them gives, bit for bit.
+    #[test]
+    fn alpha_zero_skips_the_critic_without_changing_the_actor() {
+        let cfg = Td3BcConfig {
+            alpha: 0.0,
+            iterations: 40,
+            batch_size: 16,
+            hidden: vec![8, 8],
+            smoothing_weight: 0.1,
+            ..Td3BcConfig::default()
+        };
+        let data = toy();
+        let run = |fast: bool| {
+            let (p, log) = train_inner(&data, 1.0, &cfg, None, 10, &mut |_| {}, fast).unwrap();
+            (p.actor.weights(), log)
+        };
+        let ((fast, fast_log), (full, full_log)) = (run(true), run(false));
+        assert_eq!(fast, full);
+        assert!(fast_log.iter().all(|r| r.critic_loss.is_nan()));
+        assert!(full_log.iter().all(|r| r.critic_loss.is_finite()));
+        for (a, b) in fast_log.iter().zip(&full_log) {
+            assert_eq!((a.actor_loss, a.bc_loss), (b.actor_loss, b.bc_loss));
+        }
+        // With α > 0 the critic is trained whatever the flag says.
+        let cfg = Td3BcConfig { alpha: 2.5, ..cfg };
+        let (_, log) = train_inner(&data, 1.0, &cfg, None, 10, &mut |_| {}, true).unwrap();
+        assert!(log.iter().all(|r| r.critic_loss.is_finite()));
+    }
 }

@@ -306,7 +306,7 @@ pub fn adapt(
             s.by_member.iter().skip(1).sum::<u64>() as f64 / guided,
         ),
     ]);
-    if let Some(l) = log.last() {
+    if let Some(l) = log.last().filter(|l| !l.critic_loss.is_nan()) {
         report.insert("offline/critic_loss".into(), l.critic_loss as f64);
     }
     Ok((policy, report))

@@ -208,7 +208,7 @@ impl LusrPolicy {
             (tc.iterations / 20).max(1),
             &mut |r| progress("offline", r.iteration as f64 / total),
         )?;
-        if let Some(l) = log.last() {
+        if let Some(l) = log.last().filter(|l| !l.critic_loss.is_nan()) {
             report.insert("offline/critic_loss".into(), l.critic_loss as f64);
         }
         self.stage = Some(Stage {

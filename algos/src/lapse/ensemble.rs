@@ -14,6 +14,7 @@ use crate::backbones::ppo::PpoPolicy;
 use crate::backbones::td3_bc::Td3BcPolicy;
 use crate::error::{AlgoError, Result};
 use crate::lapse::reconstruction::Reconstructor;
+use crate::lapse::seed_average::Averaged;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -45,10 +46,11 @@ impl Blend {
     }
 }
 
-/// What one adaptation added: g_n (S_{n+1} → S_n), π^off_{n+1} on S_{n+1} and κ_{n+1}.
+/// What one adaptation added: g_n (S_{n+1} → S_n), π^off_{n+1} on S_{n+1} and κ_{n+1}, each the
+/// average of its trained copies ([`Averaged`]; one copy unless `LapseConfig::copies` > 1).
 pub struct StagePolicy {
-    pub recon: Option<Reconstructor>,
-    pub offline: Option<Td3BcPolicy>,
+    pub recon: Option<Averaged<Reconstructor>>,
+    pub offline: Option<Averaged<Td3BcPolicy>>,
     pub kappa: f64,
     /// Size of S_{n+1}.
     pub obs_dim: usize,
@@ -287,6 +289,8 @@ impl LapsePolicy {
             stages.push(serde_json::json!({
                 "kappa": s.kappa, "obs_dim": s.obs_dim, "recon_weights": s.recon_weights,
                 "recon": s.recon.is_some(), "offline": s.offline.is_some(),
+                "recon_copies": s.recon.as_ref().map_or(1, |g| g.copies()),
+                "offline_copies": s.offline.as_ref().map_or(1, |p| p.copies()),
             }));
         }
         let meta = serde_json::json!({
@@ -346,13 +350,32 @@ impl LapsePolicy {
                 .as_f64()
                 .filter(|k| (0.0..=1.0).contains(k))
                 .ok_or_else(|| bad(format!("stage {}: κ missing or outside [0, 1]", k + 1)))?;
+            // Files written before seed averaging hold one copy of each.
+            let copies = |key: &str| {
+                s[key].as_u64().map_or(Ok(1), |c| match c {
+                    1..=64 => Ok(c as usize),
+                    _ => Err(bad(format!("stage {}: {key} = {c}", k + 1))),
+                })
+            };
             let recon = if s["recon"] == true {
-                Some(Reconstructor::load(&sd.join("recon"), od, prev)?)
+                let c = copies("recon_copies")?;
+                Some(Averaged::<Reconstructor>::load(
+                    &sd.join("recon"),
+                    c,
+                    od,
+                    prev,
+                )?)
             } else {
                 None
             };
             let offline = if s["offline"] == true {
-                Some(Td3BcPolicy::load(&sd.join("offline"), od, ad)?)
+                let c = copies("offline_copies")?;
+                Some(Averaged::<Td3BcPolicy>::load(
+                    &sd.join("offline"),
+                    c,
+                    od,
+                    ad,
+                )?)
             } else {
                 None
             };

@@ -5,12 +5,14 @@ pub mod ensemble;
 pub mod kappa;
 pub mod offline;
 pub mod reconstruction;
+pub mod seed_average;
 
 use crate::backbones::td3_bc::{self, Td3BcConfig};
 use crate::error::{AlgoError, Result};
 pub use ensemble::{Blend, LapsePolicy, StagePolicy};
 pub use kappa::Divergence;
 use reconstruction::ReconConfig;
+use seed_average::Averaged;
 use serde::{Deserialize, Serialize};
 use serl_evolutions::dataset::Dataset;
 use std::collections::BTreeMap;
@@ -50,6 +52,9 @@ pub struct LapseConfig {
     /// How π_n combines its members' actions: `mean` (Eq. 8's linear blend, the default) or
     /// `mode` (the heaviest member alone, [`Blend::Mode`]).
     pub blend: Blend,
+    /// K: trainings of g_n and of π^off_{n+1} per stage, each component acting with the average
+    /// of its K copies ([`seed_average`]; 1, the default, is the paper).
+    pub copies: usize,
 }
 
 impl Default for LapseConfig {
@@ -67,6 +72,7 @@ impl Default for LapseConfig {
             kappa_holdout: 0,
             kappa_executed: false,
             blend: Blend::Mean,
+            copies: 1,
         }
     }
 }
@@ -96,6 +102,12 @@ impl LapseConfig {
                 "lapse: recon iterations and batch_size must be ≥ 1".into(),
             ));
         }
+        if !(1..=64).contains(&self.copies) {
+            return Err(AlgoError::Invalid(format!(
+                "lapse: copies must be in 1..=64, got {}",
+                self.copies
+            )));
+        }
         if !(0.0..1.0).contains(&self.prune_threshold) {
             return Err(AlgoError::Invalid(format!(
                 "lapse: prune_threshold must be in [0, 1), got {}",
@@ -122,9 +134,11 @@ fn holdout_rows(data: &Dataset, k: usize) -> usize {
 
 /// One stage of Lapse (Alg. 3, lines 4–8) from D_n alone: g_n, π^off_{n+1} with β_{n+1}, κ_{n+1}
 /// (Eq. 9 with `j_ratio` = J_n(π_n)/J_0(π_0)), and the new ensemble member. `n` is the index of
-/// the evolution (0 for the first). `seed` seeds both trainings. Returns the stage's scalars:
-/// `kappa`, `beta`, `recon/final_loss`, `offline/critic_loss`, `offline/bc_loss`,
-/// `offline/smoothing_loss`, `divergence/recon`, `divergence/offline`, `kappa/holdout_rows`.
+/// the evolution (0 for the first). `seed` seeds both trainings (copy k of each, with
+/// `cfg.copies` > 1, is seeded 2k further on, so copy 0 is the single-copy training). Returns the
+/// stage's scalars: `kappa`, `beta`, `recon/final_loss`, `offline/critic_loss` (none when β = 0:
+/// no critic is trained), `offline/bc_loss`, `offline/smoothing_loss` (means over the copies), `divergence/recon`, `divergence/offline`,
+/// `kappa/holdout_rows`, `ensemble/members`, `ensemble/parameters`.
 pub fn adapt(
     policy: &mut LapsePolicy,
     cfg: &LapseConfig,
@@ -137,111 +151,213 @@ pub fn adapt(
     cfg.validate()?;
     policy.blend = cfg.blend;
     let mut report = BTreeMap::new();
-    let old = offline::rows(&data.obs)?;
-    let new = offline::rows(&data.obs_next_stage)?;
-    let rows = data.len();
-    if rows < 2
-        || old.len() % rows != 0
-        || new.len() % rows != 0
-        || old.is_empty()
-        || new.is_empty()
-    {
-        return Err(AlgoError::Invalid(format!(
-            "D_{n}: {rows} rows with {} old and {} new values — need ≥ 2 rows and whole, non-empty observations",
-            old.len(),
-            new.len()
-        )));
-    }
-    let (od, nd) = (old.len() / rows, new.len() / rows);
-    if od != policy.obs_dim() {
-        return Err(AlgoError::Invalid(format!(
-            "D_{n} was collected on {od} observations, the policy acts on {}",
-            policy.obs_dim()
-        )));
-    }
-    let ad = data.meta.action_dim;
-    let sigma = policy.sigma().to_vec();
-    // Rows 0..fit train g_n and π^off; rows eval_from..rows give κ's divergences (all of D_n
-    // without a hold-out, or when D_n has too few trajectories to spare any).
-    if data.actions.len() != rows * ad {
-        return Err(AlgoError::Invalid(format!(
-            "D_{n}: {} action values for {rows} rows of {ad}",
-            data.actions.len()
-        )));
-    }
-    // Only where Eq. 9 is used (both candidates, no fixed κ): elsewhere the rows would be lost.
-    let eq9 = !cfg.no_recon && !cfg.no_offline && cfg.fixed_kappa.is_none();
-    let held = if eq9 {
-        holdout_rows(data, cfg.kappa_holdout)
-    } else {
-        0
-    };
-    let fit = if held > 0 && rows - held >= 2 {
-        rows - held
-    } else {
-        rows
-    };
-    let eval_from = if fit < rows { fit } else { 0 };
-    report.insert("kappa/holdout_rows".into(), (rows - fit) as f64);
-    let (old_fit, new_fit) = (&old[..fit * od], &new[..fit * nd]);
-    // Reconstruction g_n: s_{n+1} → s_n (Eq. 1–3).
+    let split = Split::of(policy, cfg, data, n)?;
+    report.insert("kappa/holdout_rows".into(), (split.rows - split.fit) as f64);
     let recon = if cfg.no_recon {
         None
     } else {
-        let rc = ReconConfig {
-            seed,
-            ..cfg.recon.clone()
-        };
-        let total = rc.iterations.max(1) as f64;
-        let every = (rc.iterations / 20).max(1);
-        let (g, log) = reconstruction::train(new_fit, old_fit, nd, od, &rc, every, &mut |r| {
-            progress("reconstruction", r.iteration as f64 / total)
-        })?;
-        if let Some(last) = log.last() {
-            report.insert("recon/final_loss".into(), last.recon_loss as f64);
-        }
-        Some(g)
+        Some(train_recon(cfg, &split, seed, &mut report, progress)?)
     };
-    // Offline policy π^off_{n+1} (Eq. 6–7, 41).
     let beta = offline::beta(n, cfg.beta_max, cfg.tau_adapt);
     report.insert("beta".into(), beta as f64);
     let off = if cfg.no_offline {
         None
     } else {
+        let t = offline::transitions(data, true)?.truncate(split.fit);
+        Some(train_offline(
+            cfg,
+            policy,
+            &t,
+            beta,
+            seed,
+            &mut report,
+            progress,
+        )?)
+    };
+    let kappa = stage_kappa(
+        policy,
+        cfg,
+        data,
+        &split,
+        recon.as_ref(),
+        off.as_ref(),
+        j_ratio,
+        &mut report,
+    )?;
+    report.insert("kappa".into(), kappa);
+    policy.push(StagePolicy {
+        recon,
+        offline: off,
+        kappa,
+        obs_dim: split.nd,
+        recon_weights: None,
+    });
+    policy.prune(cfg.prune_threshold);
+    report.insert("ensemble/members".into(), policy.active_members() as f64);
+    report.insert(
+        "ensemble/parameters".into(),
+        policy.parameter_count() as f64,
+    );
+    Ok(report)
+}
+
+/// D_n's observation rows checked and split: rows `0..fit` train g_n and π^off, rows
+/// `eval_from..rows` give κ's divergences (all of D_n without a hold-out).
+struct Split<'a> {
+    old: &'a [f64],
+    new: &'a [f64],
+    rows: usize,
+    od: usize,
+    nd: usize,
+    fit: usize,
+    eval_from: usize,
+}
+
+impl<'a> Split<'a> {
+    fn of(policy: &LapsePolicy, cfg: &LapseConfig, data: &'a Dataset, n: usize) -> Result<Self> {
+        let old = offline::rows(&data.obs)?;
+        let new = offline::rows(&data.obs_next_stage)?;
+        let rows = data.len();
+        if rows < 2
+            || old.len() % rows != 0
+            || new.len() % rows != 0
+            || old.is_empty()
+            || new.is_empty()
+        {
+            return Err(AlgoError::Invalid(format!(
+                "D_{n}: {rows} rows with {} old and {} new values — need ≥ 2 rows and whole, non-empty observations",
+                old.len(),
+                new.len()
+            )));
+        }
+        let (od, nd) = (old.len() / rows, new.len() / rows);
+        if od != policy.obs_dim() {
+            return Err(AlgoError::Invalid(format!(
+                "D_{n} was collected on {od} observations, the policy acts on {}",
+                policy.obs_dim()
+            )));
+        }
+        let ad = data.meta.action_dim;
+        if data.actions.len() != rows * ad {
+            return Err(AlgoError::Invalid(format!(
+                "D_{n}: {} action values for {rows} rows of {ad}",
+                data.actions.len()
+            )));
+        }
+        // Only where Eq. 9 is used (both candidates, no fixed κ): elsewhere the rows would be lost.
+        let eq9 = !cfg.no_recon && !cfg.no_offline && cfg.fixed_kappa.is_none();
+        let held = if eq9 {
+            holdout_rows(data, cfg.kappa_holdout)
+        } else {
+            0
+        };
+        let fit = if held > 0 && rows - held >= 2 {
+            rows - held
+        } else {
+            rows
+        };
+        let eval_from = if fit < rows { fit } else { 0 };
+        Ok(Self {
+            old,
+            new,
+            rows,
+            od,
+            nd,
+            fit,
+            eval_from,
+        })
+    }
+}
+
+/// g_n: s_{n+1} → s_n (Eq. 1–3), `cfg.copies` trainings averaged.
+fn train_recon(
+    cfg: &LapseConfig,
+    split: &Split,
+    seed: u64,
+    report: &mut BTreeMap<String, f64>,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<Averaged<reconstruction::Reconstructor>> {
+    let (od, nd, fit) = (split.od, split.nd, split.fit);
+    let (old_fit, new_fit) = (&split.old[..fit * od], &split.new[..fit * nd]);
+    let mut copies = Vec::with_capacity(cfg.copies);
+    let mut loss = 0.0;
+    for k in 0..cfg.copies {
+        let rc = ReconConfig {
+            seed: seed.wrapping_add(2 * k as u64),
+            ..cfg.recon.clone()
+        };
+        let total = (rc.iterations.max(1) * cfg.copies) as f64;
+        let done = (k * rc.iterations) as f64;
+        let every = (rc.iterations / 20).max(1);
+        let (g, log) = reconstruction::train(new_fit, old_fit, nd, od, &rc, every, &mut |r| {
+            progress("reconstruction", (done + r.iteration as f64) / total)
+        })?;
+        loss += log.last().map_or(0.0, |l| l.recon_loss as f64) / cfg.copies as f64;
+        copies.push(g);
+    }
+    report.insert("recon/final_loss".into(), loss);
+    Averaged::new(copies)
+}
+
+/// π^off_{n+1} (Eq. 6–7, 41) with α = β_{n+1}, `cfg.copies` trainings averaged.
+fn train_offline(
+    cfg: &LapseConfig,
+    policy: &LapsePolicy,
+    t: &td3_bc::Transitions,
+    beta: f32,
+    seed: u64,
+    report: &mut BTreeMap<String, f64>,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<Averaged<td3_bc::Td3BcPolicy>> {
+    let mut copies = Vec::with_capacity(cfg.copies);
+    let k_f = cfg.copies as f64;
+    for k in 0..cfg.copies {
         let tc = Td3BcConfig {
             alpha: beta,
-            seed: seed.wrapping_add(1),
+            seed: seed.wrapping_add(1 + 2 * k as u64),
             ..cfg.offline.clone()
         };
-        let t = offline::transitions(data, true)?.truncate(fit);
-        let total = tc.iterations.max(1) as f64;
+        let total = (tc.iterations.max(1) * cfg.copies) as f64;
+        let done = (k * tc.iterations) as f64;
         let every = (tc.iterations / 20).max(1);
-        let (p, log) = td3_bc::train(&t, policy.max_action(), &tc, every, &mut |r| {
-            progress("offline", r.iteration as f64 / total)
+        let (p, log) = td3_bc::train(t, policy.max_action(), &tc, every, &mut |r| {
+            progress("offline", (done + r.iteration as f64) / total)
         })?;
-        if let Some(last) = log.last() {
-            report.insert("offline/critic_loss".into(), last.critic_loss as f64);
-            report.insert("offline/bc_loss".into(), last.bc_loss as f64);
-            report.insert("offline/smoothing_loss".into(), last.smoothing_loss as f64);
+        for (key, v) in log.last().map(|l| l.report()).unwrap_or_default() {
+            *report.entry(key.into()).or_insert(0.0) += v / k_f;
         }
-        Some(p)
+        copies.push(p);
+    }
+    Averaged::new(copies)
+}
+
+/// κ_{n+1} (Eq. 9) from the divergences of both candidates from D_n's behaviour actions (on the
+/// held-out rows, and clipped to the executed actions, as `cfg` says); 0 without π^recon, 1
+/// without π^off, `cfg.fixed_kappa` when set.
+#[allow(clippy::too_many_arguments)]
+fn stage_kappa(
+    policy: &LapsePolicy,
+    cfg: &LapseConfig,
+    data: &Dataset,
+    split: &Split,
+    recon: Option<&Averaged<reconstruction::Reconstructor>>,
+    off: Option<&Averaged<td3_bc::Td3BcPolicy>>,
+    j_ratio: f64,
+    report: &mut BTreeMap<String, f64>,
+) -> Result<f64> {
+    let (g, p) = match (recon, off) {
+        (None, _) => return Ok(0.0),
+        (_, None) => return Ok(1.0),
+        (Some(g), Some(p)) => (g, p),
     };
-    // κ_{n+1} (Eq. 9): divergences from the behaviour actions of D_n.
-    let mut pred_recon = Vec::with_capacity(rows * ad);
-    let mut pred_off = Vec::with_capacity(rows * ad);
-    let new_eval = &new[eval_from * nd..];
-    if let Some(g) = &recon {
-        let back = g.reconstruct_batch(new_eval)?;
-        for r in back.chunks(od) {
-            pred_recon.extend(policy.act(r)?);
-        }
+    let ad = data.meta.action_dim;
+    let new_eval = &split.new[split.eval_from * split.nd..];
+    let mut pred_recon = Vec::with_capacity(new_eval.len() / split.nd * ad);
+    for r in g.reconstruct_batch(new_eval)?.chunks(split.od) {
+        pred_recon.extend(policy.act(r)?);
     }
-    if let Some(p) = &off {
-        for r in new_eval.chunks(nd) {
-            pred_off.extend(p.act(r));
-        }
-    }
-    let mut behaviour = data.actions[eval_from * ad..].to_vec();
+    let mut pred_off: Vec<f32> = new_eval.chunks(split.nd).flat_map(|r| p.act(r)).collect();
+    let mut behaviour = data.actions[split.eval_from * ad..].to_vec();
     if cfg.kappa_executed {
         let m = policy.max_action();
         for v in pred_recon
@@ -252,31 +368,12 @@ pub fn adapt(
             *v = v.clamp(-m, m);
         }
     }
-    let kappa = match (&recon, &off) {
-        (None, _) => 0.0,
-        (_, None) => 1.0,
-        _ => {
-            let d_r = kappa::divergence(cfg.divergence, &pred_recon, &behaviour, &sigma);
-            let d_o = kappa::divergence(cfg.divergence, &pred_off, &behaviour, &sigma);
-            report.insert("divergence/recon".into(), d_r);
-            report.insert("divergence/offline".into(), d_o);
-            cfg.fixed_kappa
-                .unwrap_or_else(|| kappa::kappa(j_ratio, d_r, d_o))
-        }
-    };
-    report.insert("kappa".into(), kappa);
-    policy.push(StagePolicy {
-        recon,
-        offline: off,
-        kappa,
-        obs_dim: nd,
-        recon_weights: None,
-    });
-    policy.prune(cfg.prune_threshold);
-    report.insert("ensemble/members".into(), policy.active_members() as f64);
-    report.insert(
-        "ensemble/parameters".into(),
-        policy.parameter_count() as f64,
-    );
-    Ok(report)
+    let sigma = policy.sigma();
+    let d_r = kappa::divergence(cfg.divergence, &pred_recon, &behaviour, sigma);
+    let d_o = kappa::divergence(cfg.divergence, &pred_off, &behaviour, sigma);
+    report.insert("divergence/recon".into(), d_r);
+    report.insert("divergence/offline".into(), d_o);
+    Ok(cfg
+        .fixed_kappa
+        .unwrap_or_else(|| kappa::kappa(j_ratio, d_r, d_o)))
 }
