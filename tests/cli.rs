@@ -96,6 +96,28 @@ fn env_info_and_check_and_list_work() {
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["id"], "Ant-v5");
     assert!(v["sensor_panel"].as_array().unwrap().len() > 50);
+    assert!(v["patch_panel"].is_null());
+    // A game's sensors are the patches of the pixel schedule's grid, tiling the whole frame.
+    let out = bin()
+        .args(["env", "info", "--env", "freeway", "--json"])
+        .output()
+        .unwrap();
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let patches = v["patch_panel"]["patches"].as_array().unwrap();
+    assert_eq!(patches.len(), 16);
+    let area: u64 = patches
+        .iter()
+        .map(|r| {
+            let r: Vec<u64> = r
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_u64().unwrap())
+                .collect();
+            (r[1] - r[0]) * (r[3] - r[2])
+        })
+        .sum();
+    assert_eq!(area, 210 * 160);
     let out = bin()
         .args(["env", "check", "--env", "walker"])
         .output()

@@ -158,6 +158,11 @@ fn info(a: &InfoArgs) -> Result<()> {
             "max_episode_steps": spec.max_episode_steps,
             "keywords": keywords.iter().map(|(k, d)| serde_json::json!({"name": k, "default": d})).collect::<Vec<_>>(),
             "sensor_panel": env.sensor_panel(),
+            "patch_panel": patch_panel(env.as_ref())?.map(|l| serde_json::json!({
+                "schedule": "paper",
+                "grid": l.grid,
+                "patches": (0..l.hidden.len()).map(|p| l.patch_rect(p)).collect::<Vec<_>>(),
+            })),
             "assets": serl_envs::mujoco::assets_dir(),
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
@@ -175,6 +180,10 @@ fn info(a: &InfoArgs) -> Result<()> {
     for (k, d) in &keywords {
         println!("  {k} = {d}");
     }
+    if let Some(l) = patch_panel(env.as_ref())? {
+        print_patch_panel(&l);
+        return Ok(());
+    }
     println!(
         "sensor panel ({} groups; `obs@k` = part of the default observation at offset k):",
         env.sensor_panel().len()
@@ -184,6 +193,45 @@ fn info(a: &InfoArgs) -> Result<()> {
         println!("  {:<28} {:>2}  {:<8} {}", g.name, g.dim, at, g.source);
     }
     Ok(())
+}
+
+/// A pixel task's sensors: the patches of the grid the `paper` pixel schedule lays over the
+/// frame (the layout after its first operator, which sets the grid), or None for a vector task.
+fn patch_panel(env: &dyn Env) -> Result<Option<serl_evolutions::ImageLayout>> {
+    if !matches!(
+        serl_evolutions::Layout::of_env(env),
+        serl_evolutions::Layout::Image(_)
+    ) {
+        return Ok(None);
+    }
+    let chain = serl_evolutions::Schedule::named("paper", env)?.build(env, 0)?;
+    match chain.layout(1)? {
+        serl_evolutions::Layout::Image(l) => {
+            let mut l = l.clone();
+            l.hidden.iter_mut().for_each(|h| *h = false);
+            Ok(Some(l))
+        }
+        serl_evolutions::Layout::Vector(_) => Ok(None),
+    }
+}
+
+fn print_patch_panel(l: &serl_evolutions::ImageLayout) {
+    let (rows, cols) = l.grid;
+    println!(
+        "sensor panel: the frame's patches — the `paper` pixel schedule cuts the {}x{} frame into a {rows}x{cols} grid;",
+        l.height, l.width
+    );
+    println!(
+        "  patch k is row k / {cols}, column k % {cols}; `patch-mask` hides patches, `patch-reveal` shows hidden ones (docs/evolutions.md)"
+    );
+    for p in 0..l.hidden.len() {
+        let (y0, y1, x0, x1) = l.patch_rect(p);
+        println!(
+            "  patch {p:<3} rows {y0:>3}..{y1:<3} columns {x0:>3}..{x1:<3} ({} x {} px)",
+            y1 - y0,
+            x1 - x0
+        );
+    }
 }
 
 /// The env at `stage` of `schedule` (built with `seed`).
