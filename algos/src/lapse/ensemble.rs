@@ -14,7 +14,7 @@ use crate::backbones::ppo::PpoPolicy;
 use crate::backbones::td3_bc::Td3BcPolicy;
 use crate::error::{AlgoError, Result};
 use crate::lapse::reconstruction::Reconstructor;
-use crate::lapse::seed_average::Averaged;
+use crate::lapse::seed_average::{Averaged, Saved};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -103,6 +103,22 @@ impl LapsePolicy {
         }
         self.alive.push(stage.offline.is_some());
         self.stages.push(stage);
+    }
+
+    /// A stage's component `name` if `stage` says the file has it: its `copies` under `sd/name`,
+    /// `sd/name-2`, … (see [`crate::lapse::seed_average::copy_dir`]).
+    fn load_part<T: Saved>(
+        sd: &Path,
+        name: &str,
+        stage: &serde_json::Value,
+        copies: usize,
+        input: usize,
+        output: usize,
+    ) -> Result<Option<Averaged<T>>> {
+        if stage[name] != true {
+            return Ok(None);
+        }
+        Ok(Some(Averaged::load(&sd.join(name), copies, input, output)?))
     }
 
     /// The occupancy weights c_i of appendix D.3 (Eq. 43) of this ensemble's κ's, whatever was
@@ -357,28 +373,8 @@ impl LapsePolicy {
                     _ => Err(bad(format!("stage {}: {key} = {c}", k + 1))),
                 })
             };
-            let recon = if s["recon"] == true {
-                let c = copies("recon_copies")?;
-                Some(Averaged::<Reconstructor>::load(
-                    &sd.join("recon"),
-                    c,
-                    od,
-                    prev,
-                )?)
-            } else {
-                None
-            };
-            let offline = if s["offline"] == true {
-                let c = copies("offline_copies")?;
-                Some(Averaged::<Td3BcPolicy>::load(
-                    &sd.join("offline"),
-                    c,
-                    od,
-                    ad,
-                )?)
-            } else {
-                None
-            };
+            let recon = Self::load_part(&sd, "recon", s, copies("recon_copies")?, od, prev)?;
+            let offline = Self::load_part(&sd, "offline", s, copies("offline_copies")?, od, ad)?;
             let recon_weights: Option<Vec<f64>> =
                 serde_json::from_value(s["recon_weights"].clone()).unwrap_or(None);
             if recon_weights.as_ref().is_some_and(|w| w.len() != k + 1) {

@@ -94,21 +94,6 @@ impl Averaged<Reconstructor> {
     pub fn parameter_count(&self) -> usize {
         self.members.iter().map(|g| g.parameter_count()).sum()
     }
-    /// Copy k into [`copy_dir`]`(dir, k)`.
-    pub fn save(&self, dir: &Path) -> Result<()> {
-        for (k, g) in self.members.iter().enumerate() {
-            g.save(&copy_dir(dir, k))?;
-        }
-        Ok(())
-    }
-    /// `copies` reconstructors written by [`save`](Self::save).
-    pub fn load(dir: &Path, copies: usize, new_dim: usize, old_dim: usize) -> Result<Self> {
-        Self::new(
-            (0..copies)
-                .map(|k| Reconstructor::load(&copy_dir(dir, k), new_dim, old_dim))
-                .collect::<Result<Vec<_>>>()?,
-        )
-    }
 }
 
 impl Averaged<Td3BcPolicy> {
@@ -123,18 +108,47 @@ impl Averaged<Td3BcPolicy> {
     pub fn parameter_count(&self) -> usize {
         self.members.iter().map(|p| p.parameter_count()).sum()
     }
+}
+
+/// A component that is saved into a folder and loaded from it for given input/output sizes.
+pub trait Saved: Sized {
+    fn save_to(&self, dir: &Path) -> Result<()>;
+    fn load_from(dir: &Path, input: usize, output: usize) -> Result<Self>;
+}
+
+impl Saved for Reconstructor {
+    fn save_to(&self, dir: &Path) -> Result<()> {
+        self.save(dir)
+    }
+    /// `input` = new_dim, `output` = old_dim.
+    fn load_from(dir: &Path, input: usize, output: usize) -> Result<Self> {
+        Reconstructor::load(dir, input, output)
+    }
+}
+
+impl Saved for Td3BcPolicy {
+    fn save_to(&self, dir: &Path) -> Result<()> {
+        self.save(dir)
+    }
+    /// `input` = obs_dim, `output` = act_dim.
+    fn load_from(dir: &Path, input: usize, output: usize) -> Result<Self> {
+        Td3BcPolicy::load(dir, input, output)
+    }
+}
+
+impl<T: Saved> Averaged<T> {
     /// Copy k into [`copy_dir`]`(dir, k)`.
     pub fn save(&self, dir: &Path) -> Result<()> {
-        for (k, p) in self.members.iter().enumerate() {
-            p.save(&copy_dir(dir, k))?;
+        for (k, m) in self.members.iter().enumerate() {
+            m.save_to(&copy_dir(dir, k))?;
         }
         Ok(())
     }
-    /// `copies` policies written by [`save`](Self::save).
-    pub fn load(dir: &Path, copies: usize, obs_dim: usize, act_dim: usize) -> Result<Self> {
+    /// `copies` copies written by [`save`](Self::save), each mapping `input` to `output` values.
+    pub fn load(dir: &Path, copies: usize, input: usize, output: usize) -> Result<Self> {
         Self::new(
             (0..copies)
-                .map(|k| Td3BcPolicy::load(&copy_dir(dir, k), obs_dim, act_dim))
+                .map(|k| T::load_from(&copy_dir(dir, k), input, output))
                 .collect::<Result<Vec<_>>>()?,
         )
     }
