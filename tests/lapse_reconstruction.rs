@@ -219,6 +219,42 @@ fn the_same_seed_gives_the_same_reconstructor() {
     assert!(log_p1.last().unwrap().recon_loss < log_p1[0].recon_loss);
 }
 
+/// `linear_skip`: on a noisy linear map the least-squares part alone is (almost) the answer, so
+/// after only 200 iterations g_n is ≥ 10× closer than the MLP alone, and a save/load round trip
+/// keeps the linear part.
+#[test]
+fn the_linear_skip_inverts_a_linear_map_at_once() {
+    let (new, old) = synthetic(2000, 1);
+    let (new_test, old_test) = synthetic(500, 2);
+    let run = |linear_skip: bool| {
+        let cfg = ReconConfig {
+            iterations: 200,
+            seed: 3,
+            linear_skip,
+            ..ReconConfig::default()
+        };
+        let (g, _) = train(&new, &old, 6, 4, &cfg, 0, &mut |_| {}).unwrap();
+        let pred = g.reconstruct_batch(&new_test).unwrap();
+        (mean(&relative_mse(&pred, &old_test, 4, &[0, 1, 2, 3])), g)
+    };
+    let ((plain, _), (skip, g)) = (run(false), run(true));
+    println!("relative MSE after 200 iterations: MLP {plain:.4}, linear skip {skip:.5}");
+    assert!(skip < 0.1 * plain && skip < 0.01, "{skip} vs {plain}");
+    assert_eq!(g.linear.as_ref().map(|w| w.len()), Some(24));
+    assert_eq!(
+        g.parameter_count(),
+        6 * 64 + 64 + 64 * 64 + 64 + 64 * 4 + 4 + 24
+    );
+    let dir = std::env::temp_dir().join(format!("serl-bench-recon-lin-{}", std::process::id()));
+    g.save(&dir).unwrap();
+    let back = Reconstructor::load(&dir, 6, 4).unwrap();
+    assert_eq!(
+        back.reconstruct_batch(&new_test).unwrap(),
+        g.reconstruct_batch(&new_test).unwrap()
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn save_and_load_round_trip_and_refuse_the_wrong_sizes() {
     let (new, old) = synthetic(200, 5);

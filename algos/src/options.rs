@@ -174,6 +174,11 @@ impl Options for ReconConfig {
                 "bool",
                 "false: g_n on λ·L_p alone (no discriminator)",
             ),
+            OptionHelp::new(
+                "linear_skip",
+                "bool",
+                "g_n = least-squares linear map + the cGAN on its residual (ours)",
+            ),
             OptionHelp::new("seed", "integer", "set per stage by the protocol"),
         ]
     }

@@ -66,6 +66,10 @@ pub struct ReconConfig {
     pub hidden: Vec<usize>,
     /// `false`: no discriminator, g_n trained on λ·L_Lp alone (ablation).
     pub adversarial: bool,
+    /// `true` (an option of ours; the paper's and the authors' g_n is the MLP alone): g_n =
+    /// a least-squares linear map plus the cGAN's MLP on what the map leaves, see
+    /// [`linear_part`].
+    pub linear_skip: bool,
     /// Seeds the initial weights and the minibatches.
     pub seed: u64,
 }
@@ -80,6 +84,7 @@ impl Default for ReconConfig {
             p: 2,
             hidden: vec![64, 64],
             adversarial: true,
+            linear_skip: false,
             seed: 0,
         }
     }
@@ -112,6 +117,9 @@ pub struct Reconstructor {
     pub out_std: Vec<f32>,
     /// The settings it was trained with.
     pub config: ReconConfig,
+    /// With `linear_skip`: W, `new_dim × old_dim` row-major, in standardised units — the
+    /// generator's output is added to x·W.
+    pub linear: Option<Vec<f32>>,
     /// `generator` on plain buffers, for reconstructing.
     fast: Dense,
 }
@@ -129,6 +137,9 @@ struct Meta {
     in_std: Vec<f32>,
     out_mean: Vec<f32>,
     out_std: Vec<f32>,
+    /// Absent in files written before the option (no linear part).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    linear: Option<Vec<f32>>,
 }
 
 impl Reconstructor {
@@ -142,7 +153,7 @@ impl Reconstructor {
     }
     /// Number of scalars in the generator (what deployment stores and runs).
     pub fn parameter_count(&self) -> usize {
-        self.generator.num_params()
+        self.generator.num_params() + self.linear.as_ref().map_or(0, |w| w.len())
     }
 
     /// ŝ_n = g_n(s_{n+1}) for one raw observation of the new stage, in the old stage's raw units.
@@ -173,7 +184,10 @@ impl Reconstructor {
             return Ok(Vec::new());
         }
         let x = standardise(rows, nd, &self.in_mean, &self.in_std);
-        let y = self.fast.forward(&x, n);
+        let mut y = self.fast.forward(&x, n);
+        if let Some(w) = &self.linear {
+            add_linear(&x, w, nd, od, &mut y);
+        }
         Ok(y.chunks(od)
             .flat_map(|r| {
                 r.iter()
@@ -207,6 +221,7 @@ impl Reconstructor {
             in_std: self.in_std.clone(),
             out_mean: self.out_mean.clone(),
             out_std: self.out_std.clone(),
+            linear: self.linear.clone(),
         };
         std::fs::write(
             dir.join(META_FILE),
@@ -256,6 +271,15 @@ impl Reconstructor {
                     .into(),
             ));
         }
+        if meta
+            .linear
+            .as_ref()
+            .is_some_and(|w| w.len() != new_dim * old_dim || w.iter().any(|v| !v.is_finite()))
+        {
+            return Err(bad(format!(
+                "the linear part is not {new_dim} × {old_dim} finite values"
+            )));
+        }
         let device = device();
         let generator = load_mlp(
             &dir.join(GENERATOR_FILE),
@@ -272,6 +296,7 @@ impl Reconstructor {
             out_mean: meta.out_mean,
             out_std: meta.out_std,
             config: meta.config,
+            linear: meta.linear,
         })
     }
 }
@@ -378,7 +403,17 @@ pub fn train(
     let (in_mean, in_std) = stats(new_obs, new_dim);
     let (out_mean, out_std) = stats(old_obs, old_dim);
     let x_all = standardise(new_obs, new_dim, &in_mean, &in_std);
-    let y_all = standardise(old_obs, old_dim, &out_mean, &out_std);
+    let mut y_all = standardise(old_obs, old_dim, &out_mean, &out_std);
+    // With the linear skip the cGAN learns what x·W leaves: (x, y) ↦ (x, y − x·W) is a bijection,
+    // so a conditional GAN on the residual is the same problem as on y.
+    let linear = cfg
+        .linear_skip
+        .then(|| linear_part(&x_all, &y_all, new_dim, old_dim));
+    if let Some(w) = &linear {
+        let mut neg = vec![0f32; y_all.len()];
+        add_linear(&x_all, w, new_dim, old_dim, &mut neg);
+        y_all.iter_mut().zip(&neg).for_each(|(y, l)| *y -= l);
+    }
 
     let dev = device().autodiff();
     let mut rng = StdRng::seed_from_u64(cfg.seed);
@@ -482,7 +517,44 @@ pub fn train(
             out_mean,
             out_std,
             config: cfg.clone(),
+            linear,
         },
         log,
     ))
+}
+
+/// The linear part of g_n with `linear_skip`: W = argmin ‖Y − XW‖² + ε‖W‖², ε = 10⁻³ · rows, on
+/// the standardised training pairs (rows of X: s_{n+1}, of Y: s_n; both centred, so no
+/// intercept), by a Cholesky solve of (XᵀX + εI) W = XᵀY (nalgebra). Most of the paper's
+/// evolutions are linear in s_n — rotations, the linear map, added sensors (W ignores them) —
+/// which W inverts exactly, where the MLP alone approximates even the identity with an error that
+/// the policy then sees; a removed sensor is predicted by its best linear estimate and the cGAN
+/// adds what is nonlinear.
+pub fn linear_part(x: &[f32], y: &[f32], nd: usize, od: usize) -> Vec<f32> {
+    let n = x.len() / nd;
+    let xm = nalgebra::DMatrix::from_row_iterator(n, nd, x.iter().map(|v| *v as f64));
+    let ym = nalgebra::DMatrix::from_row_iterator(n, od, y.iter().map(|v| *v as f64));
+    let mut a = xm.transpose() * &xm;
+    for i in 0..nd {
+        a[(i, i)] += 1e-3 * n as f64;
+    }
+    let rhs = xm.transpose() * ym;
+    let w = match a.clone().cholesky() {
+        Some(c) => c.solve(&rhs),
+        None => nalgebra::DMatrix::zeros(nd, od),
+    };
+    (0..nd)
+        .flat_map(|i| (0..od).map(move |j| (i, j)))
+        .map(|(i, j)| w[(i, j)] as f32)
+        .collect()
+}
+
+/// out += x·W for rows of `x` (`nd` values) and `w` (`nd × od`, row-major).
+fn add_linear(x: &[f32], w: &[f32], nd: usize, od: usize, out: &mut [f32]) {
+    for (xr, yr) in x.chunks_exact(nd).zip(out.chunks_exact_mut(od)) {
+        for (i, xi) in xr.iter().enumerate() {
+            let wr = &w[i * od..(i + 1) * od];
+            yr.iter_mut().zip(wr).for_each(|(y, wij)| *y += xi * wij);
+        }
+    }
 }
