@@ -136,10 +136,38 @@ fn the_mode_blend_acts_with_the_heaviest_member_alone() {
     // c = (0.315, 0.315, 0.27, 0.1): Eq. 8's mean keeps every weight; the mode takes the largest,
     // the newer of the two tied ones (member 1).
     let c = occupancy_weights(&[0.5, 0.7, 0.9]);
-    assert_eq!(Blend::Mean.apply(&c), c);
-    assert_eq!(Blend::Mode.apply(&c), vec![0.0, 1.0, 0.0, 0.0]);
-    assert_eq!(Blend::Mode.apply(&[0.2, 0.0, 0.8]), vec![0.0, 0.0, 1.0]);
-    assert_eq!(Blend::Mode.apply(&[1.0]), vec![1.0]);
+    assert_eq!(Blend::Mean.apply(&c, &[]), c);
+    assert_eq!(Blend::Mode.apply(&c, &[]), vec![0.0, 1.0, 0.0, 0.0]);
+    assert_eq!(
+        Blend::Mode.apply(&[0.2, 0.0, 0.8], &[]),
+        vec![0.0, 0.0, 1.0]
+    );
+    assert_eq!(Blend::Mode.apply(&[1.0], &[]), vec![1.0]);
+}
+
+#[test]
+fn the_switch_blend_follows_kappa_down_the_reconstruction_path() {
+    use serl_algos::lapse::Blend;
+    // κ = (0.3, 0.6, 0.55): c = (0.099, 0.231, 0.22, 0.45). Mode acts with π^off_3 (0.45), the
+    // switch follows κ_3 ≥ ½ and κ_2 ≥ ½ down to stage 1, where κ_1 < ½ picks π^off_1.
+    let k = [0.3, 0.6, 0.55];
+    let c = occupancy_weights(&k);
+    assert_eq!(Blend::Mode.apply(&c, &k), vec![0.0, 0.0, 0.0, 1.0]);
+    assert_eq!(Blend::Switch.apply(&c, &k), vec![0.0, 1.0, 0.0, 0.0]);
+    // Every κ ≥ ½: down to π_0; the newest κ < ½: the newest π^off.
+    assert_eq!(
+        Blend::Switch.apply(&c, &[0.9, 0.6, 0.55]),
+        vec![1.0, 0.0, 0.0, 0.0]
+    );
+    assert_eq!(
+        Blend::Switch.apply(&c, &[0.9, 0.6, 0.45]),
+        vec![0.0, 0.0, 0.0, 1.0]
+    );
+    // A pruned choice (weight 0) falls back to the mode.
+    assert_eq!(
+        Blend::Switch.apply(&[0.0, 0.3, 0.7], &[0.9, 0.6]),
+        vec![0.0, 0.0, 1.0]
+    );
 }
 
 #[test]

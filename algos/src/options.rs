@@ -269,7 +269,7 @@ impl Options for LapseConfig {
             OptionHelp::new(
                 "blend",
                 "string",
-                "members' actions: `mean` (Eq. 8) or `mode` (heaviest member)",
+                "members' actions: `mean` (Eq. 8), `mode` (heaviest member) or `switch` (κ ≥ ½)",
             ),
             OptionHelp::new(
                 "copies",

@@ -27,20 +27,43 @@ pub enum Blend {
     Mean,
     /// The action of the member with the largest weight (ties: the newest).
     Mode,
+    /// Eq. 8 with every κ rounded to 0 or 1 (an option of ours): from the newest stage down,
+    /// follow the reconstruction path π_n ∘ g_n while κ_{n+1} ≥ ½, else act with that stage's
+    /// π^off — so the newest π^off acts exactly when κ says it is the better candidate. `mode`
+    /// can differ: the reconstruction path's weight κ is split over its own members, and a new
+    /// π^off of weight 1 − κ < ½ can still be the heaviest single member (Walker2d s2 stage 4 of
+    /// the linear-skip study: κ = 0.66, π^recon 73 % of J_0, π^off 59 %, mode executed π^off).
+    /// A chosen member that pruning removed falls back to `mode`.
+    Switch,
 }
 
 impl Blend {
-    /// The weights this blend acts with: `w` itself, or one-hot at its largest entry.
-    pub fn apply(self, w: &[f64]) -> Vec<f64> {
+    /// The weights this blend acts with over members 0..=top: `w` (the live members' normalised
+    /// weights, `top + 1` of them), one-hot at its largest entry, or one-hot where κ_1..κ_top
+    /// (`kappas`) lead.
+    pub fn apply(self, w: &[f64], kappas: &[f64]) -> Vec<f64> {
+        let one_hot = |k: usize| {
+            (0..w.len())
+                .map(|i| if i == k { 1.0 } else { 0.0 })
+                .collect()
+        };
         match self {
             Blend::Mean => w.to_vec(),
-            Blend::Mode => {
-                let best = (0..w.len())
-                    .rev()
-                    .fold(w.len() - 1, |b, i| if w[i] > w[b] { i } else { b });
+            Blend::Mode => one_hot(
                 (0..w.len())
-                    .map(|i| if i == best { 1.0 } else { 0.0 })
-                    .collect()
+                    .rev()
+                    .fold(w.len() - 1, |b, i| if w[i] > w[b] { i } else { b }),
+            ),
+            Blend::Switch => {
+                let mut i = w.len() - 1;
+                while i > 0 && kappas.get(i - 1).is_some_and(|k| *k >= 0.5) {
+                    i -= 1;
+                }
+                if w[i] > 0.0 {
+                    one_hot(i)
+                } else {
+                    Blend::Mode.apply(w, kappas)
+                }
             }
         }
     }
@@ -254,7 +277,8 @@ impl LapsePolicy {
     /// Σ_i w_i · member_i(g_i ∘ … ∘ g_{top−1}(s_top)) over members 0..=top, with `w` as
     /// [`Blend::apply`] makes it.
     fn act_from(&self, top: usize, obs: &[f64], w: &[f64]) -> Result<Vec<f32>> {
-        let w = &self.blend.apply(w)[..];
+        let kappas: Vec<f64> = self.stages[..top].iter().map(|s| s.kappa).collect();
+        let w = &self.blend.apply(w, &kappas)[..];
         let ad = self.sigma.len();
         let mut out = vec![0f32; ad];
         let mut s = obs.to_vec();

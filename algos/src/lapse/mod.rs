@@ -50,7 +50,8 @@ pub struct LapseConfig {
     /// outputs (default false: raw, as the authors' code).
     pub kappa_executed: bool,
     /// How π_n combines its members' actions: `mean` (Eq. 8's linear blend, the default) or
-    /// `mode` (the heaviest member alone, [`Blend::Mode`]).
+    /// `mode` (the heaviest member alone, [`Blend::Mode`]) or `switch` (Eq. 8 with κ rounded,
+    /// [`Blend::Switch`]).
     pub blend: Blend,
     /// K: trainings of g_n and of π^off_{n+1} per stage, each component acting with the average
     /// of its K copies ([`seed_average`]; 1, the default, is the paper).
