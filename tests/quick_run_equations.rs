@@ -182,7 +182,16 @@ fn acting_equals_the_burn_networks(seed_dir: &Path) {
                 let x: Vec<f32> = (0..s.len())
                     .map(|j| ((s[j] - g.in_mean[j] as f64) / g.in_std[j] as f64) as f32)
                     .collect();
-                let y = g.generator.forward_one(&x, &dev);
+                let mut y = g.generator.forward_one(&x, &dev);
+                // The preset's linear skip: + x·W (W new_dim × old_dim, row-major).
+                if let Some(w) = &g.linear {
+                    let od = y.len();
+                    for (i, xi) in x.iter().enumerate() {
+                        for (j, yj) in y.iter_mut().enumerate() {
+                            *yj += xi * w[i * od + j];
+                        }
+                    }
+                }
                 let burn: Vec<f32> = y
                     .iter()
                     .zip(g.out_mean.iter().zip(&g.out_std))

@@ -179,6 +179,11 @@ impl Options for ReconConfig {
                 "bool",
                 "g_n = least-squares linear map + the cGAN on its residual (ours)",
             ),
+            OptionHelp::new(
+                "linear_ridge",
+                "float",
+                "ridge of the linear part, per row in standardised units",
+            ),
             OptionHelp::new("seed", "integer", "set per stage by the protocol"),
         ]
     }

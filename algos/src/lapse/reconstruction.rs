@@ -70,6 +70,9 @@ pub struct ReconConfig {
     /// a least-squares linear map plus the cGAN's MLP on what the map leaves, see
     /// [`linear_part`].
     pub linear_skip: bool,
+    /// ε/rows of the linear part's ridge (standardised units, where every input has variance 1):
+    /// larger values shrink the directions the training pairs barely span.
+    pub linear_ridge: f64,
     /// Seeds the initial weights and the minibatches.
     pub seed: u64,
 }
@@ -85,6 +88,7 @@ impl Default for ReconConfig {
             hidden: vec![64, 64],
             adversarial: true,
             linear_skip: false,
+            linear_ridge: 1e-3,
             seed: 0,
         }
     }
@@ -345,6 +349,9 @@ fn check(cfg: &ReconConfig) -> Result<()> {
     if !(cfg.lambda.is_finite() && cfg.lambda >= 0.0) {
         return bad("lambda must be non-negative and finite");
     }
+    if !(cfg.linear_ridge.is_finite() && cfg.linear_ridge > 0.0) {
+        return bad("linear_ridge must be positive and finite");
+    }
     if cfg.p != 1 && cfg.p != 2 {
         return bad("p must be 1 (mean absolute error) or 2 (mean squared error)");
     }
@@ -408,7 +415,7 @@ pub fn train(
     // so a conditional GAN on the residual is the same problem as on y.
     let linear = cfg
         .linear_skip
-        .then(|| linear_part(&x_all, &y_all, new_dim, old_dim));
+        .then(|| linear_part(&x_all, &y_all, new_dim, old_dim, cfg.linear_ridge));
     if let Some(w) = &linear {
         let mut neg = vec![0f32; y_all.len()];
         add_linear(&x_all, w, new_dim, old_dim, &mut neg);
@@ -523,20 +530,20 @@ pub fn train(
     ))
 }
 
-/// The linear part of g_n with `linear_skip`: W = argmin ‖Y − XW‖² + ε‖W‖², ε = 10⁻³ · rows, on
+/// The linear part of g_n with `linear_skip`: W = argmin ‖Y − XW‖² + ε‖W‖², ε = `ridge` · rows, on
 /// the standardised training pairs (rows of X: s_{n+1}, of Y: s_n; both centred, so no
 /// intercept), by a Cholesky solve of (XᵀX + εI) W = XᵀY (nalgebra). Most of the paper's
 /// evolutions are linear in s_n — rotations, the linear map, added sensors (W ignores them) —
 /// which W inverts exactly, where the MLP alone approximates even the identity with an error that
 /// the policy then sees; a removed sensor is predicted by its best linear estimate and the cGAN
 /// adds what is nonlinear.
-pub fn linear_part(x: &[f32], y: &[f32], nd: usize, od: usize) -> Vec<f32> {
+pub fn linear_part(x: &[f32], y: &[f32], nd: usize, od: usize, ridge: f64) -> Vec<f32> {
     let n = x.len() / nd;
     let xm = nalgebra::DMatrix::from_row_iterator(n, nd, x.iter().map(|v| *v as f64));
     let ym = nalgebra::DMatrix::from_row_iterator(n, od, y.iter().map(|v| *v as f64));
     let mut a = xm.transpose() * &xm;
     for i in 0..nd {
-        a[(i, i)] += 1e-3 * n as f64;
+        a[(i, i)] += ridge * n as f64;
     }
     let rhs = xm.transpose() * ym;
     let w = match a.clone().cholesky() {
