@@ -96,7 +96,10 @@ fn killed_holders_and_waiters_leave_one_whole_entry() {
         .collect();
     assert_eq!(outs.len(), 2);
     let all = outs.join("\n---\n");
-    assert!(all.contains("took over the π_0 lock"), "{all}");
+    // `holder(…, Some(first), …)` above saw a new holder after the first was killed: the lock
+    // was taken over. Who printed "took over" is not fixed: a waiter can take the freed lock in
+    // the instant between another waiter's take-over and its relink, and that other waiter may
+    // be the one killed next (seen once with four processes on two cores).
     assert_eq!(
         outs.iter().filter(|t| t.contains("π_0 pretrained")).count(),
         1,
