@@ -277,7 +277,11 @@ impl LapsePolicy {
     /// Σ_i w_i · member_i(g_i ∘ … ∘ g_{top−1}(s_top)) over members 0..=top, with `w` as
     /// [`Blend::apply`] makes it.
     fn act_from(&self, top: usize, obs: &[f64], w: &[f64]) -> Result<Vec<f32>> {
-        let kappas: Vec<f64> = self.stages[..top].iter().map(|s| s.kappa).collect();
+        // Only the switch reads the κ's (no allocation per action otherwise).
+        let kappas: Vec<f64> = match self.blend {
+            Blend::Switch => self.stages[..top].iter().map(|s| s.kappa).collect(),
+            Blend::Mean | Blend::Mode => Vec::new(),
+        };
         let w = &self.blend.apply(w, &kappas)[..];
         let ad = self.sigma.len();
         let mut out = vec![0f32; ad];

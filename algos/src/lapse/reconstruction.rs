@@ -417,9 +417,9 @@ pub fn train(
         .linear_skip
         .then(|| linear_part(&x_all, &y_all, new_dim, old_dim, cfg.linear_ridge));
     if let Some(w) = &linear {
-        let mut neg = vec![0f32; y_all.len()];
-        add_linear(&x_all, w, new_dim, old_dim, &mut neg);
-        y_all.iter_mut().zip(&neg).for_each(|(y, l)| *y -= l);
+        let mut fit = vec![0f32; y_all.len()];
+        add_linear(&x_all, w, new_dim, old_dim, &mut fit);
+        y_all.iter_mut().zip(&fit).for_each(|(y, l)| *y -= l);
     }
 
     let dev = device().autodiff();

@@ -31,12 +31,6 @@ impl<T> Averaged<T> {
         }
         Ok(Self { members })
     }
-    /// One trained copy (K = 1).
-    pub fn single(member: T) -> Self {
-        Self {
-            members: vec![member],
-        }
-    }
     /// The K trained copies.
     pub fn members(&self) -> &[T] {
         &self.members
@@ -44,6 +38,14 @@ impl<T> Averaged<T> {
     /// K.
     pub fn copies(&self) -> usize {
         self.members.len()
+    }
+    /// The copies' outputs `f(copy)` averaged element by element; one copy's output unchanged.
+    fn average<V: Copy + Into<f64>>(&self, f: impl Fn(&T) -> Result<Vec<V>>) -> Result<Vec<f64>> {
+        if let [only] = &self.members[..] {
+            return Ok(f(only)?.into_iter().map(Into::into).collect());
+        }
+        let outs = self.members.iter().map(f).collect::<Result<Vec<_>>>()?;
+        Ok(mean_rows(&outs))
     }
 }
 
@@ -74,22 +76,11 @@ fn mean_rows<V: Copy + Into<f64>>(outs: &[Vec<V>]) -> Vec<f64> {
 impl Averaged<Reconstructor> {
     /// ĝ_n for `rows.len() / new_dim` rows (see [`Reconstructor::reconstruct_batch`]).
     pub fn reconstruct_batch(&self, rows: &[f64]) -> Result<Vec<f64>> {
-        if self.members.len() == 1 {
-            return self.members[0].reconstruct_batch(rows);
-        }
-        let outs = self
-            .members
-            .iter()
-            .map(|g| g.reconstruct_batch(rows))
-            .collect::<Result<Vec<_>>>()?;
-        Ok(mean_rows(&outs))
+        self.average(|g| g.reconstruct_batch(rows))
     }
     /// ĝ_n for one observation (see [`Reconstructor::reconstruct`]).
     pub fn reconstruct(&self, s_new: &[f64]) -> Result<Vec<f64>> {
-        if s_new.len() != self.members[0].new_dim() {
-            return self.members[0].reconstruct(s_new);
-        }
-        self.reconstruct_batch(s_new)
+        self.average(|g| g.reconstruct(s_new))
     }
     pub fn parameter_count(&self) -> usize {
         self.members.iter().map(|g| g.parameter_count()).sum()
@@ -99,8 +90,8 @@ impl Averaged<Reconstructor> {
 impl Averaged<Td3BcPolicy> {
     /// π̂^off(s): the copies' actions averaged.
     pub fn act(&self, obs: &[f64]) -> Vec<f32> {
-        if self.members.len() == 1 {
-            return self.members[0].act(obs);
+        if let [only] = &self.members[..] {
+            return only.act(obs);
         }
         let outs: Vec<Vec<f32>> = self.members.iter().map(|p| p.act(obs)).collect();
         mean_rows(&outs).into_iter().map(|v| v as f32).collect()
