@@ -1,7 +1,8 @@
 //! DQN (Mnih et al. 2015) for discrete actions on image observations, with the usual extensions
 //! as settings, in CleanRL's `dqn_atari.py` order:
 //!
-//! - ε-greedy acting, ε linear from `eps_start` to `eps_end` over `eps_fraction` of the steps;
+//! - ε-greedy acting, ε linear from `eps_start` to `eps_end` over `eps_fraction` of the steps
+//!   (εz-greedy with `ez_mu > 0`: a random action is held for a zeta-distributed number of steps);
 //! - a replay buffer of `buffer_size` transitions. Each step's observation is stored once, and a
 //!   transition's next observation is the following step's, so a stacked frame costs one copy
 //!   per step. Observations are bytes, scaled by 1/255 when fed to the network;
@@ -30,6 +31,7 @@
 //! fractions scale that to a budget). The standard term is this DQN's Huber loss; RADIAL's code
 //! uses min(δ², |δ|), which differs by at most a factor 2 in scale.
 use super::dqn_checkpoint::{self, DqnSaved, RowBits};
+use super::ez_greedy::{Explorer, Running};
 use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::conv::{ConvNet, ConvSpec, ConvTape};
@@ -73,6 +75,9 @@ pub struct DqnConfig {
     pub eps_start: f64,
     pub eps_end: f64,
     pub eps_fraction: f64,
+    /// εz-greedy's duration exponent μ ([`super::ez_greedy`]): a random action is held for n ~ z(n) ∝
+    /// n^(−μ) further steps (Dabney et al. 2021: μ = 2); 0 is plain ε-greedy.
+    pub ez_mu: f64,
     /// Convolutions before the fully connected layers (empty: an MLP).
     pub conv: Vec<ConvSpec>,
     pub hidden: Vec<usize>,
@@ -100,6 +105,7 @@ impl Default for DqnConfig {
             eps_start: 1.0,
             eps_end: 0.01,
             eps_fraction: 0.1,
+            ez_mu: 0.0,
             conv: vec![
                 ConvSpec {
                     channels: 16,
@@ -603,8 +609,8 @@ fn env_step(
     Ok(None)
 }
 
-/// The first step to take, the log so far and the last loss.
-type Start = (usize, Vec<RowBits>, f32);
+/// The first step to take, the log so far, the last loss and the running random action.
+type Start = (usize, Vec<RowBits>, f32, Running);
 
 /// The state a run starts from: fresh, or a checkpoint's, with the environment and the buffer
 /// rebuilt by replaying its recorded actions.
@@ -615,10 +621,10 @@ fn start(
     (l, rb, ep, rng): (&mut Learner, &mut Replay, &mut Episode, &mut ChaCha12Rng),
 ) -> Result<Start> {
     let Some(c) = ck else {
-        return Ok((0, Vec::new(), 0.0));
+        return Ok((0, Vec::new(), 0.0, Running::default()));
     };
     let Some(r) = dqn_checkpoint::load(c.ck, &fingerprint(c, cfg), &l.q, a)? else {
-        return Ok((0, Vec::new(), 0.0));
+        return Ok((0, Vec::new(), 0.0, Running::default()));
     };
     for &action in &r.actions {
         env_step(env, rb, ep, action)?;
@@ -632,7 +638,8 @@ fn start(
         message: m,
     })?;
     (l.q, l.target, l.adam) = (r.q, r.target, r.adam);
-    Ok((r.state.steps, r.state.log, f32::from_bits(r.state.loss)))
+    let loss = f32::from_bits(r.state.loss);
+    Ok((r.state.steps, r.state.log, loss, r.state.explore))
 }
 
 /// The loop of [`train`] and [`train_resumable`].
@@ -662,19 +669,20 @@ fn train_loop(
         obs: env.reset(Some(cfg.seed))?.0,
         ret: 0.0,
     };
-    let (first, mut log, mut loss) =
+    let mut explorer = Explorer::new(cfg.ez_mu, a)?;
+    let (first, mut log, mut loss, running) =
         start(env, cfg, (ck, a), (&mut l, &mut rb, &mut ep, &mut rng))?;
+    explorer.running = running;
     log.iter().for_each(|r| on_log(&row_of(r)));
     let mut pending = Vec::new();
     let explore = (cfg.eps_fraction * cfg.total_steps as f64).max(1.0);
     for step in first..cfg.total_steps {
         let eps = cfg.eps_start + (cfg.eps_end - cfg.eps_start) * (step as f64 / explore).min(1.0);
-        let action = if rng.random_bool(eps.clamp(0.0, 1.0)) {
-            rng.random_range(0..a)
-        } else {
-            l.q.forward_tape(&scaled(&ep.obs)?, 1, &mut l.tape_act);
+        let frame = scaled(&ep.obs)?;
+        let action = explorer.act(eps, &mut rng, || {
+            l.q.forward_tape(&frame, 1, &mut l.tape_act);
             argmax(&combine(l.tape_act.output(), a, cfg.dueling))
-        };
+        });
         let ended = env_step(env, &mut rb, &mut ep, action)?;
         if ck.is_some() {
             pending.push(action); // the actions since the last checkpoint, for its record
@@ -703,6 +711,7 @@ fn train_loop(
                     RngState::of(&rng),
                     (loss, ep.ret, hash),
                     log.clone(),
+                    explorer.running,
                 );
                 dqn_checkpoint::save(c.ck, &state, (&l.q, &l.target, &l.adam), &pending)?;
                 pending.clear();
@@ -889,8 +898,11 @@ mod tests {
     #[test]
     fn an_interrupted_run_resumes_bit_exactly() {
         use std::panic::{AssertUnwindSafe, catch_unwind};
+        // εz-greedy with a high ε: random actions are running at the checkpoints.
         let cfg = DqnConfig {
             n_step: 3,
+            ez_mu: 2.0,
+            eps_end: 0.3,
             ..bandit_config(1500)
         };
         let dir = std::env::temp_dir().join(format!("serl-dqn-resume-{}", std::process::id()));

@@ -17,6 +17,7 @@
 //! step-and-store code as training, which rebuilds the environment (sticky-action draws, lives,
 //! no-op resets included) and the buffer exactly. A replay that ends on another observation or
 //! return than the checkpoint saw (another build of a game, a damaged record) is an error.
+use super::ez_greedy::Running;
 use super::train_checkpoint::{self, RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::conv::ConvNet;
@@ -46,6 +47,9 @@ pub struct DqnSaved {
     pub episode_return: u64,
     /// FNV-1a of the current observation's bytes after `steps` steps (checks the replay).
     pub obs_hash: u64,
+    /// εz-greedy's running random action (none in checkpoints written before it existed).
+    #[serde(default)]
+    pub explore: Running,
 }
 
 impl DqnSaved {
@@ -56,6 +60,7 @@ impl DqnSaved {
         rng: RngState,
         (loss, episode_return, obs_hash): (f32, f64, u64),
         log: Vec<RowBits>,
+        explore: Running,
     ) -> Self {
         Self {
             format: DQN_FORMAT.into(),
@@ -66,6 +71,7 @@ impl DqnSaved {
             log,
             episode_return: episode_return.to_bits(),
             obs_hash,
+            explore,
         }
     }
 }

@@ -28,6 +28,7 @@
 pub mod behaviour_cloning;
 pub mod dqn;
 pub mod dqn_checkpoint;
+pub mod ez_greedy;
 pub mod pixel_attack;
 pub mod ppo;
 pub mod ppo_hooks;
