@@ -406,6 +406,7 @@ fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<((usize, usize, usize), usize
                 .into(),
         ));
     }
+    Explorer::new(cfg.ez_mu, d.n)?;
     if let Some(r) = &cfg.radial {
         let unit = |x: f64| (0.0..=1.0).contains(&x);
         if !unit(r.kappa as f64)

@@ -37,7 +37,10 @@ pub struct Explorer {
 impl Explorer {
     /// `mu = 0`: ε-greedy; `mu > 0`: εz-greedy with durations from Zipf(10 000, μ).
     pub fn new(mu: f64, actions: usize) -> Result<Self> {
-        if !(mu.is_finite() && mu >= 0.0) || actions == 0 {
+        if actions == 0 {
+            return Err(AlgoError::Invalid("DQN needs at least one action".into()));
+        }
+        if !(mu.is_finite() && mu >= 0.0) {
             return Err(AlgoError::Invalid(format!(
                 "DQN: ez_mu must be 0 (ε-greedy) or a positive exponent, got {mu}"
             )));
