@@ -17,7 +17,9 @@
 //! The paper is "Learning to Reuse Policies in State Evolvable Environments" (Lapse).
 use serl_algos::backbones::td3_bc::smoothing_term;
 use serl_algos::lapse::Divergence;
-use serl_algos::lapse::ensemble::{live_weights, normalised, occupancy_weights, surviving};
+use serl_algos::lapse::ensemble::{
+    live_weights, normalised, occupancy_weights, surviving, surviving_for,
+};
 use serl_algos::lapse::kappa::{divergence, kappa};
 use serl_algos::lapse::offline::beta;
 
@@ -168,6 +170,28 @@ fn the_switch_blend_follows_kappa_down_the_reconstruction_path() {
         Blend::Switch.apply(&[0.0, 0.3, 0.7], &[0.9, 0.6]),
         vec![0.0, 0.0, 1.0]
     );
+}
+
+#[test]
+fn pruning_keeps_the_member_the_switch_acts_with() {
+    use serl_algos::lapse::Blend;
+    // Walker2d s1 of the switch study: κ = (0.78, 0.73, 0.68, 0.56, 0.63), each ≥ ½, so the switch
+    // acts with π_0 through g_1..g_5, whose c_0 = Π κ = 0.78·0.73·0.68·0.56·0.63 ≈ 0.137 < 0.2.
+    let k = [0.78, 0.73, 0.68, 0.56, 0.63];
+    let c = occupancy_weights(&k);
+    assert!((c[0] - 0.78 * 0.73 * 0.68 * 0.56 * 0.63).abs() < 1e-12 && c[0] < 0.2);
+    let plain = surviving(&c, &[true; 6], 0.2);
+    assert!(!plain[0], "Alg. 4 alone prunes π_0");
+    let switch = surviving_for(Blend::Switch, (&c, &k), &[true; 6], 0.2);
+    assert!(switch[0], "the switch's member survives");
+    assert_eq!(&switch[1..], &plain[1..]);
+    let w = normalised(&live_weights(&c, &switch));
+    assert_eq!(
+        Blend::Switch.apply(&w, &k),
+        vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    );
+    // Other blends prune as Alg. 4.
+    assert_eq!(surviving_for(Blend::Mode, (&c, &k), &[true; 6], 0.2), plain);
 }
 
 #[test]

@@ -33,7 +33,8 @@ pub enum Blend {
     /// can differ: the reconstruction path's weight κ is split over its own members, and a new
     /// π^off of weight 1 − κ < ½ can still be the heaviest single member (Walker2d s2 stage 4 of
     /// the linear-skip study: κ = 0.66, π^recon 73 % of J_0, π^off 59 %, mode executed π^off).
-    /// A chosen member that pruning removed falls back to `mode`.
+    /// Pruning keeps the member it acts with ([`LapsePolicy::prune`]); a chosen member missing
+    /// from an older file falls back to `mode`.
     Switch,
 }
 
@@ -165,8 +166,14 @@ impl LapsePolicy {
     /// heaviest live one, see [`surviving`]); the live members' weights are renormalised when
     /// acting. Frees the networks nobody needs: neither a live member nor the newest stage's
     /// π^recon and π^off, which stay evaluable until the next stage (Figure 4).
+    ///
+    /// Under [`Blend::Switch`] the member the switch acts with is kept whatever its weight: it
+    /// follows κ's rounding, not the product of κ's (three stages at κ = 0.55 leave it 0.17),
+    /// and it is the only member π_{n+1} can reuse.
     pub fn prune(&mut self, threshold: f64) {
-        self.alive = surviving(&self.occupancy(), &self.alive, threshold);
+        let kappas: Vec<f64> = self.stages.iter().map(|s| s.kappa).collect();
+        let c = occupancy_weights(&kappas);
+        self.alive = surviving_for(self.blend, (&c, &kappas), &self.alive, threshold);
         let newest = self.alive.len() - 1;
         let recon_w = self
             .stages
@@ -495,6 +502,24 @@ pub fn surviving(c: &[f64], alive: &[bool], threshold: f64) -> Vec<bool> {
         .enumerate()
         .map(|(i, (ci, a))| *a && !((*ci < threshold || *ci <= 0.0) && Some(i) != best))
         .collect()
+}
+
+/// [`surviving`] for an ensemble acting with `blend`: under [`Blend::Switch`] the member the switch
+/// acts with (over the live members' weights, κ's `kappas`) survives whatever its c_i.
+pub fn surviving_for(
+    blend: Blend,
+    (c, kappas): (&[f64], &[f64]),
+    alive: &[bool],
+    threshold: f64,
+) -> Vec<bool> {
+    let mut keep = surviving(c, alive, threshold);
+    if blend == Blend::Switch {
+        let w = Blend::Switch.apply(&normalised(&live_weights(c, alive)), kappas);
+        if let Some(i) = w.iter().position(|x| *x > 0.0) {
+            keep[i] = true;
+        }
+    }
+    keep
 }
 
 const FORMAT: &str = "serl-bench/lapse-ensemble/1";
