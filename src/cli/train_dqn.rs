@@ -77,14 +77,17 @@ pub fn stack_on(
     })
 }
 
-/// DQN's settings for `--algo dqn|radial-dqn` and `--dqn-preset`: the Nature CNN (with its
-/// 512-unit layer) for RADIAL's 84×84 frames, the default small CNN otherwise; RADIAL's robust
-/// loss for `radial-dqn`.
-fn config(a: &TrainArgs) -> Result<DqnConfig> {
+/// DQN's settings for `--algo dqn|radial-dqn` on game `id` and `--dqn-preset`: the Nature CNN
+/// (with its 512-unit layer) for RADIAL's 84×84 frames, the default small CNN otherwise; RADIAL's
+/// robust loss for `radial-dqn`; Freeway explores with εz-greedy (μ = 2, Dabney et al. 2021):
+/// under ε-greedy its chicken never crosses the road, and DQN never sees a point
+/// (docs/games/README.md). `--dqn KEY=VALUE` goes over all of these.
+fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
     let mut cfg = DqnConfig {
         total_steps: a.steps,
         seed: a.seed,
         radial: (a.algo == "radial-dqn").then(RadialConfig::default),
+        ez_mu: if id == "FreewayNative-v0" { 2.0 } else { 0.0 },
         ..DqnConfig::default()
     };
     if a.dqn_preset.as_deref() == Some("radial") {
@@ -107,7 +110,9 @@ fn config(a: &TrainArgs) -> Result<DqnConfig> {
         }
         v[k] = serde_json::from_str(val).unwrap_or_else(|_| serde_json::Value::String(val.into()));
     }
-    serde_json::from_value(v).context("--dqn: a value of the wrong type")
+    let cfg: DqnConfig = serde_json::from_value(v).context("--dqn: a value of the wrong type")?;
+    cfg.validate()?;
+    Ok(cfg)
 }
 
 /// The training checkpoint of `a.out` (module doc) and, when the run resumes from it, the step
@@ -147,9 +152,10 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     if a.out.join("summary.json").is_file() {
         bail!("{} holds a finished run (summary.json)", a.out.display());
     }
-    let pipe = pipeline(a, serl_envs::spec(&a.env.env)?.id)?;
+    let id = serl_envs::spec(&a.env.env)?.id;
+    let pipe = pipeline(a, id)?;
     let mut env = stack(&a.env, pipe, true)?;
-    let cfg = config(a)?;
+    let cfg = config(a, id)?;
     let config = serde_json::json!({"algo": a.algo, "env": env.id(), "env_kwargs": a.env.set,
         "screen": pipe.0, "stack": pipe.1, "kept_actions": pipe.2, "dqn_preset": a.dqn_preset, "dqn": cfg});
     let (ck, resumed_at) = checkpoint(a, &config)?;
@@ -319,4 +325,34 @@ pub fn eval(dir: &Path, env: &EnvArgs, episodes: usize, seed: u64, eps: Option<f
             "attacked_returns": attacked})
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        train: TrainArgs,
+    }
+
+    fn cfg_of(args: &[&str]) -> Result<DqnConfig> {
+        let a =
+            Cli::try_parse_from([&["train", "--algo", "dqn", "--out", "x"], args].concat())?.train;
+        config(&a, serl_envs::spec(&a.env.env)?.id)
+    }
+
+    /// Freeway explores with εz-greedy unless `--dqn` says otherwise; the other games with
+    /// ε-greedy; a bad exponent is refused here, before the run folder is written.
+    #[test]
+    fn freeway_defaults_to_ez_greedy() {
+        assert_eq!(cfg_of(&["--env", "freeway"]).unwrap().ez_mu, 2.0);
+        assert_eq!(cfg_of(&["--env", "pong"]).unwrap().ez_mu, 0.0);
+        let plain = cfg_of(&["--env", "freeway", "--dqn", "ez_mu=0"]).unwrap();
+        assert_eq!(plain.ez_mu, 0.0);
+        let bad = cfg_of(&["--env", "pong", "--dqn", "ez_mu=-1"]).unwrap_err();
+        assert!(format!("{bad:#}").contains("ez_mu"), "{bad:#}");
+    }
 }

@@ -395,32 +395,40 @@ fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<((usize, usize, usize), usize
         Space::Box(b) if b.shape.len() == 3 => (b.shape[0], b.shape[1], b.shape[2]),
         _ => return Err(AlgoError::Invalid("DQN needs image observations".into())),
     };
-    if cfg.batch_size == 0
-        || cfg.train_freq == 0
-        || cfg.target_update == 0
-        || cfg.n_step == 0
-        || cfg.buffer_size < 2 * cfg.n_step.max(1)
-    {
-        return Err(AlgoError::Invalid(
-            "DQN: batch_size, train_freq, target_update and n_step ≥ 1, buffer_size ≥ 2·n_step"
-                .into(),
-        ));
-    }
-    Explorer::new(cfg.ez_mu, d.n)?;
-    if let Some(r) = &cfg.radial {
-        let unit = |x: f64| (0.0..=1.0).contains(&x);
-        if !unit(r.kappa as f64)
-            || r.eps.is_nan()
-            || r.eps < 0.0
-            || !unit(r.start_fraction)
-            || !unit(r.ramp_fraction)
-        {
-            return Err(AlgoError::Invalid(format!(
-                "RADIAL-DQN: kappa, start_fraction and ramp_fraction in [0, 1], eps ≥ 0 (got {r:?})"
-            )));
-        }
-    }
+    cfg.validate()?;
     Ok((shape, d.n))
+}
+
+impl DqnConfig {
+    /// The settings' own checks (those that need no env), for a caller to run before any work.
+    pub fn validate(&self) -> Result<()> {
+        if self.batch_size == 0
+            || self.train_freq == 0
+            || self.target_update == 0
+            || self.n_step == 0
+            || self.buffer_size < 2 * self.n_step.max(1)
+        {
+            return Err(AlgoError::Invalid(
+                "DQN: batch_size, train_freq, target_update and n_step ≥ 1, buffer_size ≥ 2·n_step"
+                    .into(),
+            ));
+        }
+        Explorer::new(self.ez_mu, 1)?;
+        if let Some(r) = &self.radial {
+            let unit = |x: f64| (0.0..=1.0).contains(&x);
+            if !unit(r.kappa as f64)
+                || r.eps.is_nan()
+                || r.eps < 0.0
+                || !unit(r.start_fraction)
+                || !unit(r.ramp_fraction)
+            {
+                return Err(AlgoError::Invalid(format!(
+                    "RADIAL-DQN: kappa, start_fraction and ramp_fraction in [0, 1], eps ≥ 0 (got {r:?})"
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The learner: online and target networks with Adam.
