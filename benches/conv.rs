@@ -4,7 +4,7 @@
 //! 7056-256-256-7 ReLU MLP the CNN replaced (`nn::dense`). `cargo bench --bench conv`.
 use criterion::{Criterion, criterion_group, criterion_main};
 use serl_algos::backbones::dqn::{DqnConfig, dueling_matrix};
-use serl_algos::nn::conv::{ConvNet, ConvTape};
+use serl_algos::nn::conv::{ConvNet, ConvTape, IbpTape};
 use serl_algos::nn::{Activation, Dense, MlpConfig, Tape, device};
 use std::hint::black_box;
 
@@ -45,13 +45,25 @@ fn q_network(c: &mut Criterion) {
     let (lo, hi): (Vec<f32>, Vec<f32>) = x.iter().map(|v| (v - 0.01, v + 0.01)).unzip();
     let comb = dueling_matrix(a);
     let dq = vec![0.01f32; batch * a];
+    // A fresh tape per call (the code before 2026-12-17) against one tape reused from call to
+    // call, as RADIAL-DQN's learner does now.
+    g.bench_function("cnn_ibp_forward_backward_fresh_tape", |b| {
+        b.iter(|| {
+            let mut t = net.ibp_tape(black_box(&lo), &hi, batch, Some((&comb, a)));
+            net.ibp_backward(&mut t, &dq, &dq, &mut grads);
+        })
+    });
+    let mut t = IbpTape::default();
     g.bench_function("cnn_ibp_forward", |b| {
-        b.iter(|| black_box(net.ibp_tape(black_box(&lo), &hi, batch, Some((&comb, a)))))
+        b.iter(|| {
+            net.ibp_tape_into(black_box(&lo), &hi, batch, Some((&comb, a)), &mut t);
+            black_box(t.bounds().0[0])
+        })
     });
     g.bench_function("cnn_ibp_forward_backward", |b| {
         b.iter(|| {
-            let t = net.ibp_tape(black_box(&lo), &hi, batch, Some((&comb, a)));
-            net.ibp_backward(&t, &dq, &dq, &mut grads);
+            net.ibp_tape_into(black_box(&lo), &hi, batch, Some((&comb, a)), &mut t);
+            net.ibp_backward(&mut t, &dq, &dq, &mut grads);
         })
     });
     g.finish();

@@ -34,7 +34,7 @@ use super::dqn_checkpoint::{self, DqnSaved, RowBits};
 use super::ez_greedy::{Explorer, Running};
 use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
-use crate::nn::conv::{ConvNet, ConvSpec, ConvTape};
+use crate::nn::conv::{ConvNet, ConvSpec, ConvTape, IbpTape};
 use crate::nn::dense::{self, Adam};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha12Rng;
@@ -442,6 +442,8 @@ struct Learner {
     tape_next: ConvTape,
     /// Acting's pass (one observation).
     tape_act: ConvTape,
+    /// RADIAL's IBP pass (its buffers reused from update to update).
+    ibp: IbpTape,
 }
 
 /// One minibatch update at radius `eps` (RADIAL's term when > 0); returns the loss.
@@ -530,8 +532,9 @@ fn radial_term(
     let lo: Vec<f32> = s.iter().map(|v| (v - eps).max(0.0)).collect();
     let hi: Vec<f32> = s.iter().map(|v| (v + eps).min(1.0)).collect();
     let c = dueling.then(|| dueling_matrix(a));
-    let tape = l.q.ibp_tape(&lo, &hi, bs, c.as_deref().map(|c| (c, a)));
-    let (bl, bh) = tape.bounds();
+    let combine = c.as_deref().map(|c| (c, a));
+    l.q.ibp_tape_into(&lo, &hi, bs, combine, &mut l.ibp);
+    let (bl, bh) = l.ibp.bounds();
     let (mut dlo, mut dhi, mut adv) = (vec![0f32; bs * a], vec![0f32; bs * a], 0f32);
     for (k, &at) in actions.iter().enumerate() {
         for b in (0..a).filter(|&b| b != at) {
@@ -544,7 +547,7 @@ fn radial_term(
             }
         }
     }
-    l.q.ibp_backward(&tape, &dlo, &dhi, &mut l.grads);
+    l.q.ibp_backward(&mut l.ibp, &dlo, &dhi, &mut l.grads);
     w * adv / bs as f32
 }
 
@@ -671,6 +674,7 @@ fn train_loop(
         tape: ConvTape::default(),
         tape_next: ConvTape::default(),
         tape_act: ConvTape::default(),
+        ibp: IbpTape::default(),
         q,
     };
     let mut rb = Replay::new(dim, cfg.buffer_size);

@@ -86,6 +86,8 @@ impl ConvTape {
 }
 
 /// What an IBP pass keeps: per layer the centre and radius input matrices and the pre-ReLU bounds.
+/// A learner keeps one tape and passes it to every [`ConvNet::ibp_tape_into`]: its buffers, and the
+/// backward pass's scratch, are reused from call to call, as [`ConvTape`]'s are.
 #[derive(Default, Debug, Clone)]
 pub struct IbpTape {
     rows: usize,
@@ -97,6 +99,31 @@ pub struct IbpTape {
     folded: Option<Vec<f32>>,
     /// |W| of every layer (the folded one for the last), for the radius and its gradient.
     abs_w: Vec<Vec<f32>>,
+    scratch: IbpScratch,
+}
+
+/// Buffers of one IBP pass that are not part of its record: the next layer's centre and radius
+/// (forward), and the bounds' gradients and products of [`ConvNet::ibp_backward`].
+#[derive(Default, Debug, Clone)]
+struct IbpScratch {
+    mu_in: Vec<f32>,
+    rad_in: Vec<f32>,
+    dlo: Vec<f32>,
+    dhi: Vec<f32>,
+    dm: Vec<f32>,
+    dr: Vec<f32>,
+    gw: Vec<f32>,
+    gr: Vec<f32>,
+    gb: Vec<f32>,
+    dcols: Vec<f32>,
+    dmu: Vec<f32>,
+    drad: Vec<f32>,
+}
+
+/// Resizes `v` to `n` values without clearing what it held (for buffers a product overwrites).
+fn sized(v: &mut Vec<f32>, n: usize) -> &mut Vec<f32> {
+    v.resize(n, 0.0);
+    v
 }
 
 impl IbpTape {
@@ -265,7 +292,8 @@ impl ConvNet {
     }
 
     /// IBP bounds of the output over the boxes `[lo, hi]` (`[rows, H·W·C]` each),
-    /// with `combine` (`[out, q]`, row-major) folded into the last layer when given.
+    /// with `combine` (`[out, q]`, row-major) folded into the last layer when given (a tape of its
+    /// own; [`ConvNet::ibp_tape_into`] reuses one).
     pub fn ibp_tape(
         &self,
         lo: &[f32],
@@ -273,19 +301,34 @@ impl ConvNet {
         rows: usize,
         combine: Option<(&[f32], usize)>,
     ) -> IbpTape {
+        let mut tape = IbpTape::default();
+        self.ibp_tape_into(lo, hi, rows, combine, &mut tape);
+        tape
+    }
+
+    /// [`ConvNet::ibp_tape`] into `tape`, reusing its buffers. Per layer, with centre μ and radius
+    /// r of the input box: μ' = μW + b, r' = r|W|, bounds μ' ∓ r'; then ReLU on both bounds.
+    pub fn ibp_tape_into(
+        &self,
+        lo: &[f32],
+        hi: &[f32],
+        rows: usize,
+        combine: Option<(&[f32], usize)>,
+        tape: &mut IbpTape,
+    ) {
         let n = self.layers.len();
-        let mut tape = IbpTape {
-            rows,
-            combine: combine.map(|(c, q)| (c.to_vec(), q)),
-            ..Default::default()
-        };
         self.check_input(lo, rows);
         self.check_input(hi, rows);
-        let (mut l_in, mut h_in) = (lo.to_vec(), hi.to_vec());
+        tape.rows = rows;
+        tape.combine = combine.map(|(c, q)| (c.to_vec(), q));
+        tape.folded = None;
+        tape.mu.resize_with(n, Vec::new);
+        tape.rad.resize_with(n, Vec::new);
+        tape.pre.resize_with(n, Default::default);
+        tape.abs_w.resize_with(n, Vec::new);
+        let sc = &mut tape.scratch;
+        centre_radius(lo, hi, &mut sc.mu_in, &mut sc.rad_in);
         for (k, layer) in self.layers.iter().enumerate() {
-            let mu: Vec<f32> = l_in.iter().zip(&h_in).map(|(a, b)| 0.5 * (a + b)).collect();
-            let rad: Vec<f32> = l_in.iter().zip(&h_in).map(|(a, b)| 0.5 * (b - a)).collect();
-            let (cm, cr) = (layer.columns(&mu, rows), layer.columns(&rad, rows));
             let (w, b, out) = match (&tape.combine, k + 1 == n) {
                 (Some((c, q)), true) => (
                     Cow::Owned(fold(&layer.w, layer.inputs, layer.out, c, *q)),
@@ -298,101 +341,133 @@ impl ConvNet {
                     layer.out,
                 ),
             };
-            let r = layer.rows(rows);
-            let (mut zm, mut zr) = (vec![0f32; r * out], vec![0f32; r * out]);
-            let aw: Vec<f32> = w.iter().map(|v| v.abs()).collect();
-            affine_with(&cm, r, layer.inputs, out, &w, Some(&b), &mut zm);
-            affine_with(&cr, r, layer.inputs, out, &aw, None, &mut zr);
-            let pre_lo: Vec<f32> = zm.iter().zip(&zr).map(|(m, d)| m - d).collect();
-            let pre_hi: Vec<f32> = zm.iter().zip(&zr).map(|(m, d)| m + d).collect();
-            (l_in, h_in) = if k + 1 < n {
-                (
-                    pre_lo.iter().map(|v| v.max(0.0)).collect(),
-                    pre_hi.iter().map(|v| v.max(0.0)).collect(),
-                )
+            let sc = &mut tape.scratch;
+            if layer.geom.is_some() {
+                layer.columns_into(&sc.mu_in, rows, &mut tape.mu[k]);
+                layer.columns_into(&sc.rad_in, rows, &mut tape.rad[k]);
             } else {
-                (Vec::new(), Vec::new())
-            };
-            tape.mu.push(cm);
-            tape.rad.push(cr);
-            tape.pre.push((pre_lo, pre_hi));
-            tape.abs_w.push(aw);
+                // A fully connected layer's input matrix is its input: keep it without a copy.
+                std::mem::swap(&mut tape.mu[k], &mut sc.mu_in);
+                std::mem::swap(&mut tape.rad[k], &mut sc.rad_in);
+            }
+            let aw = &mut tape.abs_w[k];
+            aw.clear();
+            aw.extend(w.iter().map(|v| v.abs()));
+            let r = layer.rows(rows);
+            let (zl, zh) = &mut tape.pre[k];
+            let (zm, zr) = (sized(zl, r * out), sized(zh, r * out));
+            affine_with(&tape.mu[k], r, layer.inputs, out, &w, Some(&b), zm);
+            affine_with(&tape.rad[k], r, layer.inputs, out, aw, None, zr);
+            // (μ', r') → (lo, hi) in place.
+            for (m, d) in zm.iter_mut().zip(zr.iter_mut()) {
+                (*m, *d) = (*m - *d, *m + *d);
+            }
+            if k + 1 < n {
+                let sc = &mut tape.scratch;
+                relu_centre_radius(zm, zr, &mut sc.mu_in, &mut sc.rad_in);
+            }
             if let Cow::Owned(w) = w {
                 tape.folded = Some(w);
             }
         }
-        tape
     }
 
     /// Adds into `grads` the parameter gradients of a loss on the bounds of `tape`, given
-    /// ∂L/∂lo and ∂L/∂hi of its output.
-    pub fn ibp_backward(&self, tape: &IbpTape, dlo: &[f32], dhi: &[f32], grads: &mut ConvNet) {
+    /// ∂L/∂lo and ∂L/∂hi of its output (the tape's scratch buffers are reused).
+    pub fn ibp_backward(&self, tape: &mut IbpTape, dlo: &[f32], dhi: &[f32], grads: &mut ConvNet) {
         let (rows, n) = (tape.rows, self.layers.len());
-        let (mut dlo, mut dhi) = (dlo.to_vec(), dhi.to_vec());
+        let mut sc = std::mem::take(&mut tape.scratch);
+        sc.dlo.clear();
+        sc.dlo.extend_from_slice(dlo);
+        sc.dhi.clear();
+        sc.dhi.extend_from_slice(dhi);
         for k in (0..n).rev() {
             let l = &self.layers[k];
             if k + 1 < n {
                 let (plo, phi) = &tape.pre[k];
-                dlo.iter_mut()
+                sc.dlo
+                    .iter_mut()
                     .zip(plo)
                     .for_each(|(d, v)| *d *= relu_slope(*v));
-                dhi.iter_mut()
+                sc.dhi
+                    .iter_mut()
                     .zip(phi)
                     .for_each(|(d, v)| *d *= relu_slope(*v));
             }
-            let dm: Vec<f32> = dlo.iter().zip(&dhi).map(|(a, b)| a + b).collect();
-            let dr: Vec<f32> = dlo.iter().zip(&dhi).map(|(a, b)| b - a).collect();
+            sc.dm.clear();
+            sc.dm.extend(sc.dlo.iter().zip(&sc.dhi).map(|(a, b)| a + b));
+            sc.dr.clear();
+            sc.dr.extend(sc.dlo.iter().zip(&sc.dhi).map(|(a, b)| b - a));
             let (w, out) = match (&tape.folded, &tape.combine, k + 1 == n) {
                 (Some(f), Some((_, q)), true) => (&f[..], *q),
                 _ => (&l.w[..], l.out),
             };
             let r = l.rows(rows);
-            let mut gw = vec![0f32; l.inputs * out];
-            matmul(
-                l.inputs,
-                out,
-                r,
-                &mut gw,
-                false,
-                (&tape.mu[k], 1, l.inputs),
-                (&dm, out, 1),
+            let (mu, rad) = (
+                (&tape.mu[k][..], 1, l.inputs),
+                (&tape.rad[k][..], 1, l.inputs),
             );
-            let mut gr = vec![0f32; l.inputs * out];
-            matmul(
-                l.inputs,
-                out,
-                r,
-                &mut gr,
-                false,
-                (&tape.rad[k], 1, l.inputs),
-                (&dr, out, 1),
-            );
+            let gw = sized(&mut sc.gw, l.inputs * out);
+            matmul(l.inputs, out, r, gw, false, mu, (&sc.dm, out, 1));
+            let gr = sized(&mut sc.gr, l.inputs * out);
+            matmul(l.inputs, out, r, gr, false, rad, (&sc.dr, out, 1));
             gw.iter_mut()
-                .zip(&gr)
+                .zip(gr.iter())
                 .zip(w.iter())
                 .for_each(|((g, d), wv)| *g += d * wv.signum() * (*wv != 0.0) as u8 as f32);
-            let mut gb = vec![0f32; out];
-            col_sums(&dm, out, &mut gb);
+            sc.gb.clear();
+            sc.gb.resize(out, 0.0);
+            col_sums(&sc.dm, out, &mut sc.gb);
             let g = &mut grads.layers[k];
             match (&tape.combine, k + 1 == n) {
                 (Some((c, q)), true) => {
-                    unfold_add(&gw, l.inputs, l.out, c, *q, &mut g.w);
-                    unfold_add(&gb, 1, l.out, c, *q, &mut g.b);
+                    unfold_add(&sc.gw, l.inputs, l.out, c, *q, &mut g.w);
+                    unfold_add(&sc.gb, 1, l.out, c, *q, &mut g.b);
                 }
                 _ => {
-                    g.w.iter_mut().zip(&gw).for_each(|(a, b)| *a += b);
-                    g.b.iter_mut().zip(&gb).for_each(|(a, b)| *a += b);
+                    g.w.iter_mut().zip(&sc.gw).for_each(|(a, b)| *a += b);
+                    g.b.iter_mut().zip(&sc.gb).for_each(|(a, b)| *a += b);
                 }
             }
             if k == 0 {
-                return;
+                break;
             }
-            let dmu = l.input_grad(&dm, r, (w, out), rows);
-            let drad = l.input_grad(&dr, r, (&tape.abs_w[k], out), rows);
-            dlo = dmu.iter().zip(&drad).map(|(m, d)| 0.5 * (m - d)).collect();
-            dhi = dmu.iter().zip(&drad).map(|(m, d)| 0.5 * (m + d)).collect();
+            l.input_grad_into(&sc.dm, r, (w, out), rows, (&mut sc.dcols, &mut sc.dmu));
+            let aw = (&tape.abs_w[k][..], out);
+            l.input_grad_into(&sc.dr, r, aw, rows, (&mut sc.dcols, &mut sc.drad));
+            sc.dlo.clear();
+            sc.dlo
+                .extend(sc.dmu.iter().zip(&sc.drad).map(|(m, d)| 0.5 * (m - d)));
+            sc.dhi.clear();
+            sc.dhi
+                .extend(sc.dmu.iter().zip(&sc.drad).map(|(m, d)| 0.5 * (m + d)));
         }
+        tape.scratch = sc;
     }
+}
+
+/// The centre and radius of the box `[lo, hi]`.
+fn centre_radius(lo: &[f32], hi: &[f32], mu: &mut Vec<f32>, rad: &mut Vec<f32>) {
+    mu.clear();
+    mu.extend(lo.iter().zip(hi).map(|(a, b)| 0.5 * (a + b)));
+    rad.clear();
+    rad.extend(lo.iter().zip(hi).map(|(a, b)| 0.5 * (b - a)));
+}
+
+/// [`centre_radius`] of the box `[relu(lo), relu(hi)]`.
+fn relu_centre_radius(lo: &[f32], hi: &[f32], mu: &mut Vec<f32>, rad: &mut Vec<f32>) {
+    mu.clear();
+    mu.extend(
+        lo.iter()
+            .zip(hi)
+            .map(|(a, b)| 0.5 * (a.max(0.0) + b.max(0.0))),
+    );
+    rad.clear();
+    rad.extend(
+        lo.iter()
+            .zip(hi)
+            .map(|(a, b)| 0.5 * (b.max(0.0) - a.max(0.0))),
+    );
 }
 
 /// The saved network's format stamp (`net.json`; weights in `weights.bin`, f32 little-endian,
@@ -498,14 +573,8 @@ impl Layer {
         self.geom.map_or(batch, |g| batch * g.positions())
     }
 
-    /// The input matrix `[rows, inputs]`: im2col of each sample, or the input itself.
-    fn columns(&self, x: &[f32], batch: usize) -> Vec<f32> {
-        let mut cols = Vec::new();
-        self.columns_into(x, batch, &mut cols);
-        cols
-    }
-
-    /// [`Layer::columns`] into `cols`, reusing its buffer.
+    /// The input matrix `[rows, inputs]` into `cols`, reusing its buffer: im2col of each sample,
+    /// or the input itself.
     fn columns_into(&self, x: &[f32], batch: usize, cols: &mut Vec<f32>) {
         let Some(g) = self.geom else {
             cols.clear();
@@ -525,6 +594,33 @@ impl Layer {
     /// z = cols · w + b.
     fn affine(&self, cols: &[f32], rows: usize, w: &[f32], b: Option<&[f32]>, z: &mut [f32]) {
         affine_with(cols, rows, self.inputs, self.out, w, b, z)
+    }
+
+    /// [`Layer::input_grad`] into `dx`, with `dcols` as its column buffer (both reused).
+    fn input_grad_into(
+        &self,
+        dz: &[f32],
+        rows: usize,
+        (w, out): (&[f32], usize),
+        batch: usize,
+        (dcols, dx): (&mut Vec<f32>, &mut Vec<f32>),
+    ) {
+        let Some(g) = self.geom else {
+            let d = sized(dx, rows * self.inputs);
+            matmul(rows, self.inputs, out, d, false, (dz, out, 1), (w, 1, out));
+            return;
+        };
+        let d = sized(dcols, rows * self.inputs);
+        matmul(rows, self.inputs, out, d, false, (dz, out, 1), (w, 1, out));
+        let per = g.h * g.w * g.c;
+        dx.clear();
+        dx.resize(batch * per, 0.0);
+        for (src, dst) in dcols
+            .chunks_exact(g.positions() * g.cols())
+            .zip(dx.chunks_exact_mut(per))
+        {
+            col2im_add(&g, src, dst);
+        }
     }
 
     /// ∂L/∂input (sample layout) from ∂L/∂z, through the weights `w` (`[inputs, out]`).
@@ -781,6 +877,44 @@ mod tests {
         }
     }
 
+    /// One tape reused over passes of other batch sizes gives, bit for bit, the bounds and
+    /// gradients of a fresh tape (the buffers it keeps are overwritten or cleared, never read).
+    #[test]
+    fn a_reused_ibp_tape_equals_a_fresh_one() {
+        let n = ConvNet::new(
+            (12, 12, 2),
+            &[ConvSpec {
+                channels: 4,
+                kernel: 4,
+                stride: 2,
+            }],
+            &[16],
+            5,
+            3,
+        )
+        .unwrap();
+        let c = input(5 * 4, 3);
+        let pass = |rows: usize, t: &mut IbpTape| {
+            let x = input(rows * n.input_size(), rows as u64);
+            let lo: Vec<f32> = x.iter().map(|v| v - 0.02).collect();
+            let hi: Vec<f32> = x.iter().map(|v| v + 0.03).collect();
+            n.ibp_tape_into(&lo, &hi, rows, Some((&c, 4)), t);
+            let (bl, bh) = (t.bounds().0.to_vec(), t.bounds().1.to_vec());
+            let (dl, dh) = (input(bl.len(), 11), input(bh.len(), 12));
+            let mut g = n.zeros_like();
+            n.ibp_backward(t, &dl, &dh, &mut g);
+            (bl, bh, g)
+        };
+        let mut reused = IbpTape::default();
+        for rows in [3, 1, 3, 2] {
+            assert_eq!(
+                pass(rows, &mut reused),
+                pass(rows, &mut IbpTape::default()),
+                "{rows}"
+            );
+        }
+    }
+
     #[test]
     fn ibp_backward_matches_finite_differences() {
         let mut n = ConvNet::new(
@@ -815,9 +949,9 @@ mod tests {
                 .map(|(b, w)| (*b as f64) * (*w as f64))
                 .sum::<f64>()
         };
-        let t = n.ibp_tape(&lo, &hi, rows, Some((&c, 2)));
+        let mut t = n.ibp_tape(&lo, &hi, rows, Some((&c, 2)));
         let mut g = n.zeros_like();
-        n.ibp_backward(&t, &cl, &ch, &mut g);
+        n.ibp_backward(&mut t, &cl, &ch, &mut g);
         check_grads(&mut n, &g, &loss);
     }
 
