@@ -252,6 +252,21 @@ fn kappa_holdout_scores_the_candidates_on_the_last_trajectories_only() {
     );
     let k = rep["kappa"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&k) && rep["divergence/offline"].as_f64().unwrap() > 0.0);
+    // `lapse.kappa_refit`: the same κ (decided by the held-out members), then the members that
+    // act are trained again on all of D_0 — the very members of a run without a hold-out.
+    let stage0 = |dir: &Path| -> serde_json::Value {
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap())
+                .unwrap();
+        r["seeds"][0]["stages"][0].clone()
+    };
+    let held = stage0(&out);
+    let sets = ["lapse.kappa_holdout=1", "lapse.kappa_refit=true"];
+    let refit = one_stage("holdout-refit", &cache, &sets, stage0);
+    let all = one_stage("holdout-none", &cache, &["lapse.kappa_holdout=0"], stage0);
+    assert_eq!(refit["report"]["kappa"], held["report"]["kappa"], "{refit}");
+    assert_eq!(refit["variants"], all["variants"], "{refit}\n{all}");
+    assert_ne!(refit["variants"], held["variants"], "{refit}\n{held}");
     let _ = std::fs::remove_dir_all(out);
     let _ = std::fs::remove_dir_all(cache);
 }

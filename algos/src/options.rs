@@ -272,6 +272,11 @@ impl Options for LapseConfig {
             ),
             OptionHelp::new("kappa_executed", "bool", "κ on clipped (executed) actions"),
             OptionHelp::new(
+                "kappa_refit",
+                "bool",
+                "after κ, retrain g_n and π^off on all of D_n (with kappa_holdout)",
+            ),
+            OptionHelp::new(
                 "blend",
                 "string",
                 "members' actions: `mean` (Eq. 8), `mode` (heaviest member) or `switch` (κ ≥ ½)",

@@ -53,6 +53,11 @@ pub struct LapseConfig {
     /// `mode` (the heaviest member alone, [`Blend::Mode`]) or `switch` (Eq. 8 with κ rounded,
     /// [`Blend::Switch`]).
     pub blend: Blend,
+    /// With a hold-out (`kappa_holdout`): once κ is decided by the members trained without the
+    /// held-out trajectories, train g_n and π^off_{n+1} again on all of D_n (same seeds) and let
+    /// those act (an option of ours, default false: the held-out members act). Costs a second
+    /// training of both per stage.
+    pub kappa_refit: bool,
     /// K: trainings of g_n and of π^off_{n+1} per stage, each component acting with the average
     /// of its K copies ([`seed_average`]; 1, the default, is the paper).
     pub copies: usize,
@@ -72,6 +77,7 @@ impl Default for LapseConfig {
             fixed_kappa: None,
             kappa_holdout: 0,
             kappa_executed: false,
+            kappa_refit: false,
             blend: Blend::Mean,
             copies: 1,
         }
@@ -154,27 +160,10 @@ pub fn adapt(
     let mut report = BTreeMap::new();
     let split = Split::of(policy, cfg, data, n)?;
     report.insert("kappa/holdout_rows".into(), (split.rows - split.fit) as f64);
-    let recon = if cfg.no_recon {
-        None
-    } else {
-        Some(train_recon(cfg, &split, seed, &mut report, progress)?)
-    };
     let beta = offline::beta(n, cfg.beta_max, cfg.tau_adapt);
     report.insert("beta".into(), beta as f64);
-    let off = if cfg.no_offline {
-        None
-    } else {
-        let t = offline::transitions(data, true)?.truncate(split.fit);
-        Some(train_offline(
-            cfg,
-            policy,
-            &t,
-            beta,
-            seed,
-            &mut report,
-            progress,
-        )?)
-    };
+    let stage = (data, beta, seed);
+    let (recon, off) = train_members(policy, cfg, &split, stage, &mut report, progress)?;
     let kappa = stage_kappa(
         policy,
         cfg,
@@ -186,6 +175,16 @@ pub fn adapt(
         &mut report,
     )?;
     report.insert("kappa".into(), kappa);
+    let (recon, off) = if cfg.kappa_refit && split.fit < split.rows {
+        // κ was decided by members that never saw the held-out rows; the ones that act see all.
+        let full = Split {
+            fit: split.rows,
+            ..split
+        };
+        train_members(policy, cfg, &full, stage, &mut report, progress)?
+    } else {
+        (recon, off)
+    };
     policy.push(StagePolicy {
         recon,
         offline: off,
@@ -204,6 +203,7 @@ pub fn adapt(
 
 /// D_n's observation rows checked and split: rows `0..fit` train g_n and π^off, rows
 /// `eval_from..rows` give κ's divergences (all of D_n without a hold-out).
+#[derive(Clone, Copy)]
 struct Split<'a> {
     old: &'a [f64],
     new: &'a [f64],
@@ -269,6 +269,38 @@ impl<'a> Split<'a> {
         })
     }
 }
+
+/// The stage's two candidates trained on `split`'s fit rows (none where an ablation drops one):
+/// g_n and π^off_{n+1} with α = β_{n+1}, from D_n, β and the stage's seed in `stage`.
+fn train_members(
+    policy: &LapsePolicy,
+    cfg: &LapseConfig,
+    split: &Split,
+    (data, beta, seed): (&Dataset, f32, u64),
+    report: &mut BTreeMap<String, f64>,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<Members> {
+    let recon = if cfg.no_recon {
+        None
+    } else {
+        Some(train_recon(cfg, split, seed, report, progress)?)
+    };
+    let off = if cfg.no_offline {
+        None
+    } else {
+        let t = offline::transitions(data, true)?.truncate(split.fit);
+        Some(train_offline(
+            cfg, policy, &t, beta, seed, report, progress,
+        )?)
+    };
+    Ok((recon, off))
+}
+
+/// A stage's g_n and π^off_{n+1}, each the average of its copies.
+type Members = (
+    Option<Averaged<reconstruction::Reconstructor>>,
+    Option<Averaged<td3_bc::Td3BcPolicy>>,
+);
 
 /// g_n: s_{n+1} → s_n (Eq. 1–3), `cfg.copies` trainings averaged.
 fn train_recon(
