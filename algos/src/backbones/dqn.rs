@@ -31,7 +31,7 @@
 //! fractions scale that to a budget). The standard term is this DQN's Huber loss; RADIAL's code
 //! uses min(δ², |δ|), which differs by at most a factor 2 in scale.
 use super::dqn_checkpoint::{self, DqnSaved, RowBits};
-use super::ez_greedy::{Explorer, Running};
+use super::ez_greedy::{self, Explorer, Running};
 use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::conv::{ConvNet, ConvSpec, ConvTape, IbpTape};
@@ -413,7 +413,7 @@ impl DqnConfig {
                     .into(),
             ));
         }
-        Explorer::new(self.ez_mu, 1)?;
+        ez_greedy::check_mu(self.ez_mu)?;
         if let Some(r) = &self.radial {
             let unit = |x: f64| (0.0..=1.0).contains(&x);
             if !unit(r.kappa as f64)
@@ -691,11 +691,10 @@ fn train_loop(
     let explore = (cfg.eps_fraction * cfg.total_steps as f64).max(1.0);
     for step in first..cfg.total_steps {
         let eps = cfg.eps_start + (cfg.eps_end - cfg.eps_start) * (step as f64 / explore).min(1.0);
-        let frame = scaled(&ep.obs)?;
         let action = explorer.act(eps, &mut rng, || {
-            l.q.forward_tape(&frame, 1, &mut l.tape_act);
-            argmax(&combine(l.tape_act.output(), a, cfg.dueling))
-        });
+            l.q.forward_tape(&scaled(&ep.obs)?, 1, &mut l.tape_act);
+            Ok(argmax(&combine(l.tape_act.output(), a, cfg.dueling)))
+        })?;
         let ended = env_step(env, &mut rb, &mut ep, action)?;
         if ck.is_some() {
             pending.push(action); // the actions since the last checkpoint, for its record

@@ -40,11 +40,7 @@ impl Explorer {
         if actions == 0 {
             return Err(AlgoError::Invalid("DQN needs at least one action".into()));
         }
-        if !(mu.is_finite() && mu >= 0.0) {
-            return Err(AlgoError::Invalid(format!(
-                "DQN: ez_mu must be 0 (ε-greedy) or a positive exponent, got {mu}"
-            )));
-        }
+        check_mu(mu)?;
         let zipf = (mu > 0.0)
             .then(|| Zipf::new(MAX_DURATION, mu))
             .transpose()
@@ -61,11 +57,11 @@ impl Explorer {
         &mut self,
         eps: f64,
         rng: &mut ChaCha12Rng,
-        greedy: impl FnOnce() -> usize,
-    ) -> usize {
+        greedy: impl FnOnce() -> Result<usize>,
+    ) -> Result<usize> {
         if self.running.left > 0 {
             self.running.left -= 1;
-            return self.running.action;
+            return Ok(self.running.action);
         }
         if !rng.random_bool(eps.clamp(0.0, 1.0)) {
             return greedy();
@@ -78,7 +74,18 @@ impl Explorer {
                 left: z.sample(rng) as usize,
             };
         }
-        action
+        Ok(action)
+    }
+}
+
+/// εz-greedy's exponent: 0 (plain ε-greedy) or a positive, finite μ.
+pub fn check_mu(mu: f64) -> Result<()> {
+    if mu.is_finite() && mu >= 0.0 {
+        Ok(())
+    } else {
+        Err(AlgoError::Invalid(format!(
+            "DQN: ez_mu must be 0 (ε-greedy) or a positive exponent, got {mu}"
+        )))
     }
 }
 
@@ -90,7 +97,9 @@ mod tests {
     fn actions(mu: f64, eps: f64, n: usize) -> Vec<usize> {
         let mut rng = ChaCha12Rng::seed_from_u64(7);
         let mut x = Explorer::new(mu, 3).unwrap();
-        (0..n).map(|_| x.act(eps, &mut rng, || 99)).collect()
+        (0..n)
+            .map(|_| x.act(eps, &mut rng, || Ok(99)).unwrap())
+            .collect()
     }
 
     #[test]

@@ -344,6 +344,7 @@ fn train_offline(
 ) -> Result<Averaged<td3_bc::Td3BcPolicy>> {
     let mut copies = Vec::with_capacity(cfg.copies);
     let k_f = cfg.copies as f64;
+    let mut means: BTreeMap<&str, f64> = BTreeMap::new();
     for k in 0..cfg.copies {
         let tc = Td3BcConfig {
             alpha: beta,
@@ -357,9 +358,13 @@ fn train_offline(
             progress("offline", (done + r.iteration as f64) / total)
         })?;
         for (key, v) in log.last().map(|l| l.report()).unwrap_or_default() {
-            *report.entry(key.into()).or_insert(0.0) += v / k_f;
+            *means.entry(key).or_insert(0.0) += v / k_f;
         }
         copies.push(p);
+    }
+    // Inserted, not added: a refit (`kappa_refit`) reports its own members' losses.
+    for (key, v) in means {
+        report.insert(key.into(), v);
     }
     Averaged::new(copies)
 }

@@ -624,34 +624,9 @@ impl Layer {
     }
 
     /// ∂L/∂input (sample layout) from ∂L/∂z, through the weights `w` (`[inputs, out]`).
-    fn input_grad(
-        &self,
-        dz: &[f32],
-        rows: usize,
-        (w, out): (&[f32], usize),
-        batch: usize,
-    ) -> Vec<f32> {
-        let mut dcols = vec![0f32; rows * self.inputs];
-        matmul(
-            rows,
-            self.inputs,
-            out,
-            &mut dcols,
-            false,
-            (dz, out, 1),
-            (w, 1, out),
-        );
-        let Some(g) = self.geom else {
-            return dcols;
-        };
-        let per = g.h * g.w * g.c;
-        let mut dx = vec![0f32; batch * per];
-        for (src, dst) in dcols
-            .chunks_exact(g.positions() * g.cols())
-            .zip(dx.chunks_exact_mut(per))
-        {
-            col2im_add(&g, src, dst);
-        }
+    fn input_grad(&self, dz: &[f32], rows: usize, w: (&[f32], usize), batch: usize) -> Vec<f32> {
+        let (mut dcols, mut dx) = (Vec::new(), Vec::new());
+        self.input_grad_into(dz, rows, w, batch, (&mut dcols, &mut dx));
         dx
     }
 }
