@@ -14,14 +14,14 @@
 //! ```text
 //! cargo run --release --example recon_eval_error -- RUN/seed-S [EPISODES]
 //! ```
-use anyhow::{Context, bail};
-use serl_bench::algos::lapse::LapsePolicy;
-use serl_bench::envs::wrappers::ClipAction;
-use serl_bench::envs::{Action, Env, Obs};
-use serl_bench::evolutions::StagedEnv;
+use anyhow::Context;
+use serl_bench::envs::{Action, Env};
 use serl_bench::evolutions::dataset::Dataset;
-use serl_bench::evolutions::schedule::Schedule;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+#[path = "seed_folder/mod.rs"]
+mod seed_folder;
+use seed_folder::{Stage, seed_dir_and_episodes, staged_env, vector};
 
 /// Per-value std of row-major `rows` (`d` wide).
 fn column_std(rows: &[f64], d: usize) -> Vec<f64> {
@@ -57,24 +57,6 @@ fn action_gap(a: &[f32], b: &[f32], m: f32) -> f64 {
     sq.sqrt() as f64
 }
 
-fn vector(o: &Obs) -> anyhow::Result<Vec<f64>> {
-    o.as_vector()
-        .map(<[f64]>::to_vec)
-        .context("vector observations only")
-}
-
-/// π_{K−1}: the policy saved after stage K − 1, or π_0 alone for K = 1.
-fn previous(seed_dir: &Path, k: usize, pi_k: &Path) -> anyhow::Result<LapsePolicy> {
-    if k == 1 {
-        let p = LapsePolicy::load(pi_k)?;
-        let m = p.max_action();
-        return Ok(LapsePolicy::new(p.pi0, m));
-    }
-    Ok(LapsePolicy::load(
-        &seed_dir.join(format!("policy-stage-{}", k - 1)),
-    )?)
-}
-
 struct Row {
     err_d: f64,
     err_eval: f64,
@@ -86,22 +68,13 @@ struct Row {
 }
 
 fn stage(seed_dir: &Path, k: usize, episodes: usize) -> anyhow::Result<Row> {
-    let pi_dir = seed_dir.join(format!("policy-stage-{k}"));
-    let pi_k = LapsePolicy::load(&pi_dir)?;
-    let prev = previous(seed_dir, k, &pi_dir)?;
-    let g = pi_k.stages[k - 1]
-        .recon
-        .as_ref()
-        .context("g_{K−1} was not kept")?;
-    let data = Dataset::load(&seed_dir.join(format!("data-{}.npz", k - 1)))?;
+    let st = Stage::load(seed_dir, k)?;
+    let (pi_k, prev, data, g) = (&st.pi_k, &st.prev, &st.data, st.g()?);
     let d0 = Dataset::load(&seed_dir.join("data-0.npz"))?;
-    let rows = |c: &serl_bench::evolutions::dataset::Column| -> anyhow::Result<Vec<f64>> {
-        Ok(serl_bench::algos::lapse::offline::rows(c)?.to_vec())
-    };
-    let (old, new) = (rows(&data.obs)?, rows(&data.obs_next_stage)?);
+    let (old, new) = st.pairs()?;
     let (od, nd) = (old.len() / data.len(), new.len() / data.len());
     let sd = column_std(&old, od);
-    let d0_obs = rows(&d0.obs)?;
+    let d0_obs = serl_bench::algos::lapse::offline::rows(&d0.obs)?.to_vec();
     let sd0 = column_std(&d0_obs, d0_obs.len() / d0.len());
     let m = pi_k.max_action();
     let (mut err_d, mut gap_d) = (0.0, 0.0);
@@ -112,11 +85,7 @@ fn stage(seed_dir: &Path, k: usize, episodes: usize) -> anyhow::Result<Row> {
     }
     let n_d = data.len() as f64;
     let meta = &data.meta;
-    let env = serl_bench::envs::make(&meta.env)?;
-    let chain =
-        Schedule::named(&meta.schedule, env.as_ref())?.build(env.as_ref(), meta.schedule_seed)?;
-    let env: Box<dyn Env> = Box::new(ClipAction::new(env));
-    let mut staged = StagedEnv::new(env, chain, k, meta.schedule_seed)?;
+    let mut staged = staged_env(meta, k)?;
     let (mut err_e, mut chain_e, mut gap_e, mut steps) = (0.0, 0.0, 0.0, 0.0);
     let (mut j, mut j_recon) = (0.0, 0.0);
     for ep in 0..episodes {
@@ -169,14 +138,8 @@ fn stage(seed_dir: &Path, k: usize, episodes: usize) -> anyhow::Result<Row> {
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
-    let Some(dir) = args.next() else {
-        bail!("usage: recon_eval_error RUN/seed-S [EPISODES]");
-    };
-    let episodes: usize = args
-        .next()
-        .map_or(Ok(5), |e| e.parse())
-        .context("EPISODES")?;
-    let seed_dir = PathBuf::from(dir);
+    let (seed_dir, episodes) =
+        seed_dir_and_episodes(&mut args, "recon_eval_error RUN/seed-S [EPISODES]")?;
     println!("| stage K | err D | err eval | chain eval | Δa D | Δa eval | J_K | J^recon_K |");
     println!("|---|---|---|---|---|---|---|---|");
     for k in 1.. {

@@ -255,6 +255,72 @@ fn the_linear_skip_inverts_a_linear_map_at_once() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Pairs (s_{n+1}, s_n) whose s_n lies near a low-dimensional set, as a gait's states do: 12 values
+/// driven by 3 latent factors plus independent parts of std 0.03, mixed by a dense 12×12 map
+/// (singular values 1 to 10) with noise σ = 0.001 — stage 5's shape.
+fn gait_like(rows: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
+    let mut rng = StdRng::seed_from_u64(7);
+    let m: Vec<f64> = (0..36).map(|_| gauss(&mut rng)).collect();
+    let a: Vec<f64> = (0..144)
+        .map(|k| {
+            if k % 13 == 0 {
+                1.0 + (k / 13) as f64 * 9.0 / 11.0
+            } else {
+                0.3 * gauss(&mut rng)
+            }
+        })
+        .collect();
+    let mut rng = StdRng::seed_from_u64(seed);
+    let (mut new, mut old) = (Vec::new(), Vec::new());
+    for _ in 0..rows {
+        let z: Vec<f64> = (0..3).map(|_| gauss(&mut rng)).collect();
+        let s: Vec<f64> = (0..12)
+            .map(|i| (0..3).map(|j| m[i * 3 + j] * z[j]).sum::<f64>() + 0.03 * gauss(&mut rng))
+            .collect();
+        new.extend(
+            (0..12).map(|i| {
+                (0..12).map(|j| a[i * 12 + j] * s[j]).sum::<f64>() + 0.001 * gauss(&mut rng)
+            }),
+        );
+        old.extend(s);
+    }
+    (new, old)
+}
+
+/// Why the `paper` preset's `linear_ridge` is 1e-6 (docs/results/lapse/studies/linear-ridge): when
+/// s_n lies near a low-dimensional set, inverting a dense map needs the directions of small variance
+/// that a ridge of 1e-3 per row shrinks, and the linear part is then ≥ 5× farther from s_n on new
+/// pairs than with 1e-6.
+#[test]
+fn a_dense_map_over_correlated_values_needs_a_small_ridge() {
+    let (new, old) = gait_like(4000, 1);
+    let (new_test, old_test) = gait_like(1000, 2);
+    let run = |linear_ridge: f64| {
+        let cfg = ReconConfig {
+            iterations: 1,
+            seed: 3,
+            linear_skip: true,
+            linear_ridge,
+            ..ReconConfig::default()
+        };
+        let (g, _) = train(&new, &old, 12, 12, &cfg, 0, &mut |_| {}).unwrap();
+        let w = g.linear.as_ref().unwrap();
+        assert_eq!(w.len(), 144);
+        // A map of the wrong size is refused, not read out of bounds.
+        assert!(g.reconstruct_linear(&w[..143], &new_test).is_err());
+        let pred = g.reconstruct_linear(w, &new_test).unwrap();
+        mean(&relative_mse(
+            &pred,
+            &old_test,
+            12,
+            &(0..12).collect::<Vec<_>>(),
+        ))
+    };
+    let (loose, tight) = (run(1e-3), run(1e-6));
+    println!("relative MSE of the linear part: ridge 1e-3 {loose:.2e}, 1e-6 {tight:.2e}");
+    assert!(tight < 0.2 * loose, "ridge 1e-6 {tight} vs 1e-3 {loose}");
+}
+
 #[test]
 fn save_and_load_round_trip_and_refuse_the_wrong_sizes() {
     let (new, old) = synthetic(200, 5);

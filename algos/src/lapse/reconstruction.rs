@@ -176,29 +176,66 @@ impl Reconstructor {
     /// [`reconstruct`](Self::reconstruct) for `rows.len() / new_dim` observations laid out row
     /// after row; returns as many rows of `old_dim` values.
     pub fn reconstruct_batch(&self, rows: &[f64]) -> Result<Vec<f64>> {
+        let n = self.whole_rows(rows)?;
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let x = standardise(rows, self.new_dim(), &self.in_mean, &self.in_std);
+        let mut y = self.fast.forward(&x, n);
+        if let Some(w) = &self.linear {
+            add_linear(&x, w, self.new_dim(), self.old_dim(), &mut y);
+        }
+        Ok(self.unstandardise(&y))
+    }
+
+    /// Rows through a linear map `w` alone (`new_dim × old_dim`, row-major, in this g's
+    /// standardised units: `self.linear`, or [`fit_linear`](Self::fit_linear)'s) — g with the
+    /// generator's output set to zero.
+    pub fn reconstruct_linear(&self, w: &[f32], rows: &[f64]) -> Result<Vec<f64>> {
         let (nd, od) = (self.new_dim(), self.old_dim());
+        if w.len() != nd * od {
+            return Err(AlgoError::Invalid(format!(
+                "a linear map of {} values is not {nd} × {od}",
+                w.len()
+            )));
+        }
+        let n = self.whole_rows(rows)?;
+        let x = standardise(rows, nd, &self.in_mean, &self.in_std);
+        let mut y = vec![0f32; n * od];
+        add_linear(&x, w, nd, od, &mut y);
+        Ok(self.unstandardise(&y))
+    }
+
+    /// W fitted to raw pairs (rows of s_{n+1} in `new_obs`, of s_n in `old_obs`) in this g's
+    /// standardisation, by the fit `linear_skip` makes ([`linear_part`]) with another `ridge`.
+    pub fn fit_linear(&self, new_obs: &[f64], old_obs: &[f64], ridge: f64) -> Vec<f32> {
+        let (nd, od) = (self.new_dim(), self.old_dim());
+        let x = standardise(new_obs, nd, &self.in_mean, &self.in_std);
+        let y = standardise(old_obs, od, &self.out_mean, &self.out_std);
+        linear_part(&x, &y, nd, od, ridge)
+    }
+
+    /// The number of rows in `rows`, or an error when they are not whole rows of `new_dim`.
+    fn whole_rows(&self, rows: &[f64]) -> Result<usize> {
+        let nd = self.new_dim();
         if !rows.len().is_multiple_of(nd) {
             return Err(AlgoError::Invalid(format!(
                 "{} values are not whole rows of the new stage's {nd}",
                 rows.len()
             )));
         }
-        let n = rows.len() / nd;
-        if n == 0 {
-            return Ok(Vec::new());
-        }
-        let x = standardise(rows, nd, &self.in_mean, &self.in_std);
-        let mut y = self.fast.forward(&x, n);
-        if let Some(w) = &self.linear {
-            add_linear(&x, w, nd, od, &mut y);
-        }
-        Ok(y.chunks(od)
+        Ok(rows.len() / nd)
+    }
+
+    /// Standardised outputs back to the old stage's raw units.
+    fn unstandardise(&self, y: &[f32]) -> Vec<f64> {
+        y.chunks(self.old_dim())
             .flat_map(|r| {
                 r.iter()
                     .zip(self.out_mean.iter().zip(&self.out_std))
                     .map(|(v, (m, s))| *v as f64 * *s as f64 + *m as f64)
             })
-            .collect())
+            .collect()
     }
 
     /// Writes `generator.mlp` (versioned network checkpoint) and `reconstructor.json` (format,
