@@ -107,3 +107,47 @@ fn report_prints_mean_and_sample_std_the_papers_number_and_stages() {
     assert!(stdout.contains("sample std"), "{stdout}");
     let _ = std::fs::remove_dir_all(root);
 }
+
+/// A switch given as the `--set` it stands for is reported as the switch: the label is read off
+/// the run's config.toml (the resolved config), not the method name in results.json.
+#[test]
+fn a_switch_set_by_hand_is_reported_under_the_switch() {
+    let root = scratch("report-label");
+    let cases = [
+        ("plain", "", "lapse"),
+        ("set", "no_offline = true\n", "lapse --no-offline"),
+        ("valued", "fixed_kappa = 0.25\n", "lapse --fixed-kappa 0.25"),
+        ("off", "no_recon = false\n", "lapse"),
+    ];
+    let mut cmd = bin();
+    cmd.arg("report");
+    for (k, (name, lapse, _)) in cases.iter().enumerate() {
+        let dir = root.join(name);
+        run_folder(
+            &dir,
+            "lapse",
+            "Hopper-v5",
+            vec![seed(k as u64, [500.0, 500.0])],
+        );
+        let config = format!(
+            "[run]\nalgo = \"lapse\"\nenv = \"Hopper-v5\"\npreset = \"quick\"\n\n[lapse]\n{lapse}"
+        );
+        std::fs::write(dir.join("config.toml"), config).unwrap();
+        cmd.arg(&dir);
+    }
+    let o = cmd.output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(
+        stdout.lines().next().map(str::trim_end),
+        Some("| Task | lapse | lapse --no-offline | lapse --fixed-kappa 0.25 |"),
+        "{stdout}"
+    );
+    // "plain" and "off" are one label with two seeds.
+    assert!(stdout.contains("50.00 ± 0.00 (n=2)"), "{stdout}");
+    let _ = std::fs::remove_dir_all(root);
+}

@@ -187,7 +187,7 @@ pub fn run_with(zoo: &serl_zoo::Zoo, cli: Cli) -> anyhow::Result<()> {
         return run_cmd::run(zoo, &cli.run);
     };
     match command {
-        Command::Report(a) => run_cmd::report(&a),
+        Command::Report(a) => run_cmd::report(zoo, &a),
         Command::Sweep(a) => sweep_cmd::run(zoo, &a),
         Command::Describe { algo } => describe_cmd::describe(zoo, &algo),
         Command::List {

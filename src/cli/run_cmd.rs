@@ -109,8 +109,7 @@ pub fn prepare(zoo: &Zoo, a: &RunArgs) -> Result<RunSpec> {
     if let Some(n) = a.stages {
         sets.push(format!("protocol.stages={n}"));
     }
-    let (ablation_sets, label) = ablations(zoo, algo, &a.ablations)?;
-    sets.extend(ablation_sets);
+    sets.extend(ablations(zoo, algo, &a.ablations)?);
     sets.extend(a.sets.iter().cloned());
     let file = match &a.config {
         Some(p) => {
@@ -119,6 +118,7 @@ pub fn prepare(zoo: &Zoo, a: &RunArgs) -> Result<RunSpec> {
         None => None,
     };
     let config = zoo.resolve(algo, &a.preset, file.as_deref(), &sets)?;
+    let label = zoo.label(algo, &a.preset, &config)?;
     let short = env.split('-').next().unwrap_or(&env).to_lowercase();
     let out = a
         .out
@@ -239,13 +239,10 @@ fn per_stage(
     })
 }
 
-/// The config assignments and the run label of the method's switches given on the command
-/// line, in the order the method declares them; a switch of another method is refused.
-fn ablations(
-    zoo: &Zoo,
-    algo: &str,
-    given: &[(String, Option<String>)],
-) -> Result<(Vec<String>, String)> {
+/// The config assignments of the method's switches given on the command line, in the order the
+/// method declares them; a switch of another method is refused. (The run's label is read off the
+/// resolved config: [`Zoo::label`].)
+fn ablations(zoo: &Zoo, algo: &str, given: &[(String, Option<String>)]) -> Result<Vec<String>> {
     let method = zoo.get(algo)?;
     for (flag, _) in given {
         if method.find_ablation(flag).is_none() {
@@ -273,17 +270,13 @@ fn ablations(
             );
         }
     }
-    let (mut sets, mut label) = (Vec::new(), algo.to_string());
+    let mut sets = Vec::new();
     for ab in &method.ablations {
         if let Some((_, value)) = given.iter().find(|(f, _)| f == ab.flag) {
             sets.extend(ab.assignments(value.as_deref()));
-            label += &format!(" --{}", ab.flag);
-            if let Some(v) = value {
-                label += &format!(" {v}");
-            }
         }
     }
-    Ok((sets, label))
+    Ok(sets)
 }
 
 /// Per-stage series of a run: J (mean ± std over seeds) at stage k of `f`.
@@ -347,9 +340,9 @@ fn plots(out: &Path, r: &RunResults, method: &Method) -> Result<()> {
 }
 
 /// `serl-bench report`: the Table 1 style Markdown table of normalised scores.
-pub fn report(a: &ReportArgs) -> Result<()> {
+pub fn report(zoo: &Zoo, a: &ReportArgs) -> Result<()> {
     let runs = expand_sweeps(&a.runs)?;
-    let table = serl_zoo::report::score_table(&runs)?;
+    let table = serl_zoo::report::score_table(&runs, zoo)?;
     for m in &table.merged {
         eprintln!("note: {m}");
     }

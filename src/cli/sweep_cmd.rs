@@ -198,7 +198,7 @@ pub fn run(zoo: &Zoo, a: &SweepArgs) -> Result<()> {
         .filter(|d| d.join("results.json").is_file())
         .collect();
     if !dirs.is_empty() {
-        let table = serl_zoo::report::score_table(&dirs)?;
+        let table = serl_zoo::report::score_table(&dirs, zoo)?;
         let paper = serl_zoo::report::references(serl_zoo::report::PAPER_TABLE1)?;
         print!("{}", table.markdown(&paper));
     }

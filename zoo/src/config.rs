@@ -76,11 +76,7 @@ pub fn set(table: &mut Table, assignment: &str) -> Result<()> {
     let (path, raw) = assignment.split_once('=').ok_or_else(|| {
         ZooError::Config(format!("--set `{assignment}`: expected key.path=value"))
     })?;
-    let value = format!("v = {}", raw.trim())
-        .parse::<Table>()
-        .ok()
-        .and_then(|mut t| t.remove("v"))
-        .unwrap_or_else(|| Value::String(raw.trim().to_string()));
+    let value = parse_value(raw);
     let keys: Vec<&str> = path.trim().split('.').collect();
     if keys.iter().any(|k| k.is_empty()) {
         return Err(ZooError::Config(format!("--set `{assignment}`: empty key")));
@@ -96,6 +92,25 @@ pub fn set(table: &mut Table, assignment: &str) -> Result<()> {
     }
     t.insert(keys[keys.len() - 1].to_string(), value);
     Ok(())
+}
+
+/// A `--set` right-hand side as a value: TOML if it parses, else the text as a string.
+pub fn parse_value(raw: &str) -> Value {
+    format!("v = {}", raw.trim())
+        .parse::<Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| Value::String(raw.trim().to_string()))
+}
+
+/// The value at `key.path` in `table`, if every table on the way and the key exist.
+pub fn lookup<'a>(table: &'a Table, path: &str) -> Option<&'a Value> {
+    let mut keys = path.trim().split('.');
+    let mut v = table.get(keys.next()?)?;
+    for k in keys {
+        v = v.as_table()?.get(k)?;
+    }
+    Some(v)
 }
 
 /// Reads `table[key]` (or an empty table) into `T`. Keys and values were checked against the

@@ -62,6 +62,29 @@ impl Ablation {
             .map(|s| s.replace("{}", value.unwrap_or("")))
             .collect()
     }
+    /// Whether the resolved `config` has this switch on while `preset` (the same method's preset
+    /// with nothing set) has not: `Some(None)` for a plain switch, `Some(Some(v))` for a valued
+    /// one (its value in `config`), `None` when it is off. Given as the flag or as the `--set`s it
+    /// stands for, the switch reads the same.
+    pub fn state_in(&self, config: &Table, preset: &Table) -> Option<Option<String>> {
+        let mut value = None;
+        let mut differs = false;
+        for s in self.sets {
+            let (path, raw) = s.split_once('=')?;
+            let now = crate::config::lookup(config, path)?;
+            let before = crate::config::lookup(preset, path);
+            if raw.contains("{}") {
+                value.get_or_insert_with(|| match now {
+                    Value::String(t) => t.clone(),
+                    v => v.to_string(),
+                });
+            } else if *now != crate::config::parse_value(raw) {
+                return None;
+            }
+            differs |= before != Some(now);
+        }
+        differs.then_some(value)
+    }
 }
 
 /// A per-stage scalar the method reports (a key of [`Agent::adapt`]'s report) that the runner

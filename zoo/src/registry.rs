@@ -85,6 +85,22 @@ impl Zoo {
         config::check(&t, &e.sections, name)?;
         Ok(t)
     }
+    /// The label a run is reported under: the method's name, then each of its switches that the
+    /// resolved `config` has on and its preset `preset` has not, in the order the method declares
+    /// them — `lapse --no-offline` whether the run was given `--no-offline` or
+    /// `--set lapse.no_offline=true`, `lapse --fixed-kappa 0.5` with a valued switch's value.
+    pub fn label(&self, name: &str, preset: &str, config: &Table) -> Result<String> {
+        let base = self.resolve(name, preset, None, &[])?;
+        let mut label = name.to_string();
+        for ab in &self.get(name)?.ablations {
+            match ab.state_in(config, &base) {
+                Some(None) => label += &format!(" --{}", ab.flag),
+                Some(Some(v)) => label += &format!(" --{} {v}", ab.flag),
+                None => {}
+            }
+        }
+        Ok(label)
+    }
     /// Builds the agent.
     pub fn make(&self, name: &str, config: &Table, env_id: &str) -> Result<Box<dyn Agent>> {
         (self.get(name)?.factory)(config, env_id)

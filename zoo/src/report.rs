@@ -4,6 +4,7 @@
 //! ([`PAPER_TABLE1`]); and per (task, label) the mean over seeds of J_n/J_0 at every stage. A seed
 //! of one (task, label) found in two folders counts once: with the same score it is merged (and
 //! said), with different scores the report is refused, naming both folders.
+use crate::Zoo;
 use crate::error::{Result, ZooError};
 use crate::protocol::{RunResults, evaluation::mean_sample_std};
 use std::collections::BTreeMap;
@@ -298,13 +299,36 @@ impl ScoreTable {
 }
 
 /// The table over run folders.
-pub fn score_table(dirs: &[PathBuf]) -> Result<ScoreTable> {
+///
+/// Each run is filed under the label `zoo` reads off its `config.toml` ([`Zoo::label`]), so that a
+/// switch given as a `--set` (`lapse.no_offline=true`) is reported as the switch
+/// (`lapse --no-offline`), not as the method; a run without `config.toml`, or of a method `zoo`
+/// does not have, keeps the label in its results.json.
+pub fn score_table(dirs: &[PathBuf], zoo: &Zoo) -> Result<ScoreTable> {
     let mut t = ScoreTable::default();
     for d in dirs {
-        let r = crate::protocol::load_results(d)?;
+        let mut r = crate::protocol::load_results(d)?;
+        if let Some(label) = label_from_config(d, &r, zoo)? {
+            r.label = label;
+        }
         t.add(d, &r)?;
     }
     Ok(t)
+}
+
+/// The label of the run in `dir` from its resolved config (`config.toml` without its `[run]`).
+fn label_from_config(dir: &Path, r: &RunResults, zoo: &Zoo) -> Result<Option<String>> {
+    let path = dir.join("config.toml");
+    if !path.is_file() || zoo.get(&r.algo).is_err() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| ZooError::RunFolder {
+        path: path.display().to_string(),
+        message: format!("unreadable ({e})"),
+    })?;
+    let mut config = crate::config::parse(&text, &path.display().to_string())?;
+    config.remove("run");
+    zoo.label(&r.algo, &r.preset, &config).map(Some)
 }
 
 #[cfg(test)]

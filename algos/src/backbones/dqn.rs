@@ -287,12 +287,32 @@ fn image_bytes(obs: &Obs) -> Result<&[u8]> {
         .ok_or_else(|| AlgoError::Invalid("DQN needs image observations".into()))
 }
 
+/// `v as f32 / 255.0` for every byte, computed once: the same bits as the division, without one
+/// per pixel (the minibatch gather of an update converts ≈ 450k bytes).
+static UNIT: [f32; 256] = {
+    let mut t = [0f32; 256];
+    let mut i = 0;
+    while i < 256 {
+        t[i] = i as f32 / 255.0;
+        i += 1;
+    }
+    t
+};
+
 /// An image observation as the network's input: bytes / 255.
 pub fn scaled(obs: &Obs) -> Result<Vec<f32>> {
     Ok(image_bytes(obs)?
         .iter()
-        .map(|&v| v as f32 / 255.0)
+        .map(|&v| UNIT[v as usize])
         .collect())
+}
+
+/// Rows of bytes / 255, one after another, into `out` (cleared first; its allocation reused).
+fn scale_rows_into<'a>(rows: impl Iterator<Item = &'a [u8]>, out: &mut Vec<f32>) {
+    out.clear();
+    for r in rows {
+        out.extend(r.iter().map(|&v| UNIT[v as usize]));
+    }
 }
 
 /// The replay buffer: observation t at slot t mod capacity, with its action, reward and end.
@@ -444,6 +464,9 @@ struct Learner {
     tape_act: ConvTape,
     /// RADIAL's IBP pass (its buffers reused from update to update).
     ibp: IbpTape,
+    /// The minibatch's observations and next observations as network input (reused).
+    s: Vec<f32>,
+    s2: Vec<f32>,
 }
 
 /// One minibatch update at radius `eps` (RADIAL's term when > 0); returns the loss.
@@ -464,17 +487,9 @@ fn update(
                 .expect("a sampled window")
         })
         .collect();
-    let scale = |rows: Vec<&[u8]>| -> Vec<f32> {
-        rows.into_iter()
-            .flat_map(|r| r.iter().map(|&v| v as f32 / 255.0))
-            .collect()
-    };
-    let s = scale(
-        idx.iter()
-            .map(|&i| &rb.obs[i * dim..(i + 1) * dim])
-            .collect(),
-    );
-    let s2 = scale(windows.iter().map(|w| rb.next_obs(w.2)).collect());
+    let (mut s, mut s2) = (std::mem::take(&mut l.s), std::mem::take(&mut l.s2));
+    scale_rows_into(idx.iter().map(|&i| &rb.obs[i * dim..(i + 1) * dim]), &mut s);
+    scale_rows_into(windows.iter().map(|w| rb.next_obs(w.2)), &mut s2);
     l.target.forward_tape(&s2, bs, &mut l.tape_next);
     let q2t = combine(l.tape_next.output(), a, cfg.dueling);
     let q2o = if cfg.double {
@@ -514,6 +529,7 @@ fn update(
     l.grads
         .params_mut()
         .for_each(|g| g.iter_mut().for_each(|v| *v = 0.0));
+    (l.s, l.s2) = (s, s2);
     loss
 }
 
@@ -675,6 +691,8 @@ fn train_loop(
         tape_next: ConvTape::default(),
         tape_act: ConvTape::default(),
         ibp: IbpTape::default(),
+        s: Vec::new(),
+        s2: Vec::new(),
         q,
     };
     let mut rb = Replay::new(dim, cfg.buffer_size);

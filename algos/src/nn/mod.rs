@@ -5,6 +5,8 @@
 //! - [`conv`]: convolutional Q-networks on plain buffers, with IBP and its backward pass (DQN,
 //!   RADIAL-DQN);
 //! - [`dense`]: the same networks on plain buffers with hand-written backpropagation (hot loops);
+//! - [`fingerprint`]: a hash of this machine's arithmetic on those paths (which machines reproduce each
+//!   other's runs bit for bit);
 //! - [`ibp`]: interval bound propagation through Linear/ReLU/Tanh layers (Gowal et al. 2018), used
 //!   by Wocar-PPO and RADIAL;
 //! - [`checkpoint`]: save/load of MLP weights, stamped with a format version and the shapes expected;
@@ -13,12 +15,14 @@
 pub mod checkpoint;
 pub mod conv;
 pub mod dense;
+pub mod fingerprint;
 pub mod ibp;
 pub mod mlp;
 pub mod optim_state;
 
 pub use checkpoint::{PolicyDir, load_mlp, load_policy_dir, save_mlp, save_policy_dir};
 pub use dense::{Adam, Dense, Tape, clip_grad_norm};
+pub use fingerprint::{arithmetic_fingerprint, arithmetic_fingerprint_hex};
 pub use ibp::{Bounds, ibp_bounds};
 pub use mlp::{Activation, Init, Mlp, MlpConfig};
 pub use optim_state::{load_adam, load_optimizer, save_adam, save_optimizer};
