@@ -11,7 +11,8 @@
 //! - `build.rs` adds an rpath to `$SERL_MUJOCO_HOME/lib` (or `$MUJOCO_DYNAMIC_LINK_DIR`) to the
 //!   crate's binaries only (a `rustflags` entry would differ from the workspace's and rebuild every
 //!   dependency);
-//! - `Cargo.toml` repeats the workspace's dev/release profiles, so dependencies are optimised alike
+//! - `Cargo.toml` repeats the workspace's `[profile.*]` tables (read from its Cargo.toml at compile
+//!   time), so dependencies are optimised alike
 //!   (and artifacts of a shared target directory can be reused: tests/plugin_out_of_tree.rs);
 //! - `src/main.rs` is examples/plugin_minimal.rs: one trivial agent registered, then `main_with`.
 use anyhow::{Context, Result, bail};
@@ -144,8 +145,27 @@ fn toml_path(path: &Path) -> Result<String> {
     Ok(serde_json::to_string(s)?)
 }
 
+/// serl-bench's own manifest, for its `[profile.*]` tables.
+const WORKSPACE_MANIFEST: &str = include_str!("../../Cargo.toml");
+
+/// The workspace's `[profile.*]` tables as TOML text: the plug-in's profiles must be these exactly,
+/// or every dependency compiles again under other settings (tests/plugin_out_of_tree.rs).
+fn workspace_profiles() -> Result<String> {
+    let manifest: toml::Table = WORKSPACE_MANIFEST
+        .parse()
+        .context("parsing serl-bench's Cargo.toml")?;
+    let profile = manifest
+        .get("profile")
+        .cloned()
+        .context("serl-bench's Cargo.toml has no [profile] tables")?;
+    let mut t = toml::Table::new();
+    t.insert("profile".into(), profile);
+    Ok(toml::to_string(&t)?)
+}
+
 fn cargo_toml(name: &str, checkout: &Path) -> Result<String> {
     let dep = toml_path(checkout)?;
+    let profiles = workspace_profiles()?;
     Ok(format!(
         r#"[package]
 name = "{name}"
@@ -159,16 +179,9 @@ serl-bench = {{ path = {dep} }}
 # A workspace of its own, wherever this folder lies.
 [workspace]
 
-# serl-bench's profiles: dependencies (physics, networks) optimised even in debug builds.
-[profile.dev.package."*"]
-opt-level = 3
-debug = false
-[profile.dev]
-opt-level = 1
-
-[profile.release]
-debug = "line-tables-only"
-"#
+# serl-bench's profiles (copied from its Cargo.toml): dependencies (physics, networks) optimised even
+# in debug builds, code that only runs inside the compiler not.
+{profiles}"#
     ))
 }
 
