@@ -25,9 +25,10 @@ fn fixtures() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/quick-snapshot")
 }
 
-/// This machine's fixtures' folder.
+/// This machine's fixtures' folder (its fingerprint computed once).
 fn machine_dir() -> PathBuf {
-    fixtures().join(serl_algos::nn::arithmetic_fingerprint_hex())
+    static FINGERPRINT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    fixtures().join(FINGERPRINT.get_or_init(serl_algos::nn::arithmetic_fingerprint_hex))
 }
 
 fn fixture(algo: &str) -> PathBuf {

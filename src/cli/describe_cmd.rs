@@ -3,12 +3,8 @@
 //! the `paper` preset gives it (the struct's default where the preset is silent).
 use anyhow::Result;
 use serl_zoo::Zoo;
+use serl_zoo::config::lookup;
 use toml::Value;
-
-/// `t[a][b]…` for the dotted `path`.
-fn lookup<'a>(t: &'a Value, path: &str) -> Option<&'a Value> {
-    path.split('.').try_fold(t, |v, k| v.get(k))
-}
 
 /// A value as TOML, floats that are f32 values printed as f32 (0.99, not 0.9900000095367432).
 fn show(v: Option<&Value>) -> String {
@@ -23,7 +19,7 @@ pub fn describe(zoo: &Zoo, name: &str) -> Result<()> {
     let m = zoo.get(name)?;
     println!("{} — {}", m.name, m.description);
     println!("presets: {} (--preset NAME)", zoo.presets(name)?.join(", "));
-    let paper = Value::Table(zoo.resolve(name, "paper", None, &[])?);
+    let paper = zoo.resolve(name, "paper", None, &[])?;
     if !m.ablations.is_empty() {
         println!("\nswitches:");
         for a in &m.ablations {
@@ -57,7 +53,7 @@ pub fn describe(zoo: &Zoo, name: &str) -> Result<()> {
         let defaults = (sec.defaults)();
         for o in (sec.help)() {
             let v = lookup(&paper, &format!("{}.{}", sec.name, o.key))
-                .or_else(|| lookup(&defaults, &o.key));
+                .or_else(|| defaults.as_table().and_then(|d| lookup(d, &o.key)));
             println!(
                 "  {:<26} {:<16} = {:<14} {}",
                 o.key,

@@ -106,11 +106,8 @@ pub fn parse_value(raw: &str) -> Value {
 /// The value at `key.path` in `table`, if every table on the way and the key exist.
 pub fn lookup<'a>(table: &'a Table, path: &str) -> Option<&'a Value> {
     let mut keys = path.trim().split('.');
-    let mut v = table.get(keys.next()?)?;
-    for k in keys {
-        v = v.as_table()?.get(k)?;
-    }
-    Some(v)
+    let first = table.get(keys.next()?)?;
+    keys.try_fold(first, |v, k| v.get(k))
 }
 
 /// Reads `table[key]` (or an empty table) into `T`. Keys and values were checked against the
