@@ -283,8 +283,8 @@ mod tests {
         (r, f, env.game().score())
     }
 
-    /// A paddle that does nothing loses 0–21; one that follows the ball's centre wins points
-    /// within 20,000 frames — the computer can be beaten; a seed repeats its game.
+    /// A paddle that does nothing loses 0–21; one that follows the ball's centre wins the game
+    /// (21 to at most 3) — a simple reactive policy beats the computer; a seed repeats its game.
     #[test]
     fn idle_loses_tracking_scores_and_a_seed_repeats() {
         let (r, _, score) = play(0, usize::MAX, &mut |_| 0);
@@ -301,12 +301,12 @@ mod tests {
                 0
             }
         };
-        let (r1, f1, s1) = play(3, 20_000, &mut track);
-        let (r2, f2, s2) = play(3, 20_000, &mut track);
+        let (r1, f1, s1) = play(3, usize::MAX, &mut track);
+        let (r2, f2, s2) = play(3, usize::MAX, &mut track);
         assert_eq!((r1, f1, s1), (r2, f2, s2), "same seed, same game");
         assert!(
-            s1.1 >= 3,
-            "a tracking paddle scores against the computer: {s1:?}"
+            s1.1 == 21 && s1.0 <= 3,
+            "a tracking paddle wins the game against the computer: {s1:?}"
         );
         assert_eq!(r1, s1.1 as f64 - s1.0 as f64);
     }
