@@ -351,14 +351,30 @@ fn concurrent_runs_needing_one_pi0_train_it_once() {
         .map(|(c, o)| {
             ok(&c.wait_with_output().unwrap());
             let s = std::fs::read_to_string(o.join("seed-0").join("state.json")).unwrap();
-            serde_json::from_str::<serde_json::Value>(&s).unwrap()["pi0"].clone()
+            serde_json::from_str::<serde_json::Value>(&s).unwrap()
         })
         .collect();
+    // Each seed and the cache entry name the machine's arithmetic fingerprint.
+    let fp = serl_algos::nn::arithmetic_fingerprint_hex();
+    assert!(
+        pi0.iter()
+            .all(|s| s["arithmetic"] == serde_json::json!([fp]))
+    );
+    let pi0: Vec<serde_json::Value> = pi0.iter().map(|s| s["pi0"].clone()).collect();
     let cached: Vec<bool> = pi0.iter().map(|p| p["from_cache"] == true).collect();
     assert_eq!(cached.iter().filter(|c| **c).count(), 1, "{pi0:?}");
     assert_eq!(pi0[0]["j0"], pi0[1]["j0"], "one π_0");
-    let entries = std::fs::read_dir(&cache).unwrap().count();
-    assert_eq!(entries, 1, "the entry alone: no lock file or partial left");
+    let entries: Vec<_> = std::fs::read_dir(&cache).unwrap().collect();
+    assert_eq!(
+        entries.len(),
+        1,
+        "the entry alone: no lock file or partial left"
+    );
+    let entry = entries[0].as_ref().unwrap().path();
+    assert_eq!(
+        std::fs::read_to_string(entry.join("arithmetic")).unwrap(),
+        fp
+    );
     // A process killed while it holds the lock (mid-pretraining) leaves no lock that blocks.
     let (killed, cache2, next) = (
         scratch("lock-k"),

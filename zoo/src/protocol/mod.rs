@@ -189,6 +189,14 @@ fn config_text(spec: &RunSpec) -> String {
     toml::to_string(&t).expect("toml")
 }
 
+/// This machine's arithmetic fingerprint (`serl_algos::nn::arithmetic_fingerprint_hex`),
+/// computed once per process: recorded per seed and per π_0 cache entry, so that numbers that
+/// differ between machines can be told apart from a change of code.
+pub fn arithmetic() -> &'static str {
+    static FP: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    FP.get_or_init(serl_algos::nn::arithmetic_fingerprint_hex)
+}
+
 /// The env of stage `stage` for `seed`, executing continuous actions clipped to the action box
 /// (`ClipAction`, as the policies were trained; the one place the protocol clips).
 pub fn staged(spec: &RunSpec, schedule: &Schedule, stage: usize, seed: u64) -> Result<StagedEnv> {

@@ -69,9 +69,10 @@ fn obtain_part(
         let _ = std::fs::remove_dir_all(&train_dir);
         agent.load_pretrained_part(part, &cache_dir, &spec.env)?;
         ui(Event::Message(format!(
-            "seed {seed}: π_0{} from the cache {}",
+            "seed {seed}: π_0{} from the cache {}{}",
             part_label(part),
-            cache_dir.display()
+            cache_dir.display(),
+            trained_elsewhere(&cache_dir)
         )));
         if part == 0 {
             copy_curve(&cache_dir, seed_dir);
@@ -96,6 +97,8 @@ fn obtain_part(
         std::fs::copy(train_dir.join("metrics.csv"), tmp.join("metrics.csv"))
             .map_err(io("writing the π_0 cache"))?;
     }
+    std::fs::write(tmp.join(ARITHMETIC), super::arithmetic())
+        .map_err(io("writing the π_0 cache"))?;
     std::fs::write(tmp.join("done"), key).map_err(io("writing the π_0 cache"))?;
     if cache_dir.join("done").is_file() {
         let _ = std::fs::remove_dir_all(&tmp);
@@ -108,6 +111,23 @@ fn obtain_part(
         copy_curve(&cache_dir, seed_dir);
     }
     Ok((rep, false))
+}
+
+/// The file of an entry that holds the arithmetic fingerprint of the machine that trained it
+/// (entries written before 2026-12-22 have none).
+const ARITHMETIC: &str = "arithmetic";
+
+/// `""`, or a note that the entry was trained on a machine of another arithmetic fingerprint (the
+/// policy is the same; retraining it here would give another one).
+fn trained_elsewhere(entry: &Path) -> String {
+    match std::fs::read_to_string(entry.join(ARITHMETIC)) {
+        Ok(fp) if fp.trim() != super::arithmetic() => format!(
+            " (trained on arithmetic fingerprint {}, this machine's is {})",
+            fp.trim(),
+            super::arithmetic()
+        ),
+        _ => String::new(),
+    }
 }
 
 /// `""` for π_0's first part, ` (part i)` for the others.

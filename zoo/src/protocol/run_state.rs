@@ -55,6 +55,13 @@ pub struct SeedState {
     pub adapted: Vec<Report>,
     pub stages: Vec<StageResult>,
     pub score: Option<f64>,
+    /// The arithmetic fingerprints (`serl_algos::nn::arithmetic_fingerprint_hex`) of the machines
+    /// that worked on this seed, in the order they first did: one entry unless a run moved between
+    /// machines. The same seed repeats its numbers on machines of the same fingerprint; another
+    /// fingerprint sums the matrix products in another order (absent in results written before
+    /// 2026-12-22).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub arithmetic: Vec<String>,
 }
 
 impl SeedState {
@@ -73,6 +80,19 @@ impl SeedState {
     }
     pub fn save(&self, path: &Path) -> Result<()> {
         write_atomic(path, &serde_json::to_string_pretty(self).expect("json"))
+    }
+    /// Records that a machine of fingerprint `fp` works on this seed now; returns the previous
+    /// machine's fingerprint when it differs (a resumed run whose later numbers will not be the
+    /// ones the first machine would have computed).
+    pub fn note_arithmetic(&mut self, fp: &str) -> Option<String> {
+        let last = self.arithmetic.last().cloned();
+        if last.as_deref() == Some(fp) {
+            return None;
+        }
+        if !self.arithmetic.iter().any(|a| a == fp) {
+            self.arithmetic.push(fp.to_string());
+        }
+        last
     }
     /// The normalised score 100 · (1/N) Σ_{n=1..N} J_n(π_n) / J_0(π_0) over the first
     /// `n_stages` stages (paper §4.2).
@@ -194,5 +214,26 @@ mod tests {
         std::fs::write(&path, r#"{"seed":1,"pi0":null,"data_done":[],"adapted":[{"k":null}],"stages":[],"score":null}"#).unwrap();
         assert!(SeedState::load_or_new(&path, 0).unwrap().adapted[0]["k"].is_nan());
         let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// A seed records each machine that works on it once, in order, and a resume on a machine
+    /// of another fingerprint names the previous one; files written before have none.
+    #[test]
+    fn a_seed_records_the_arithmetic_of_the_machines_that_computed_it() {
+        let old = r#"{"seed":1,"pi0":null,"data_done":[],"adapted":[],"stages":[],"score":null}"#;
+        let mut s: SeedState = serde_json::from_str(old).unwrap();
+        assert!(s.arithmetic.is_empty());
+        assert_eq!(s.note_arithmetic("aa"), None);
+        assert_eq!(s.note_arithmetic("aa"), None);
+        assert_eq!(s.note_arithmetic("bb"), Some("aa".into()));
+        assert_eq!(s.note_arithmetic("bb"), None);
+        assert_eq!(s.arithmetic, ["aa", "bb"]);
+        let back: SeedState = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
+        assert_eq!(back.arithmetic, ["aa", "bb"]);
+        let fresh = serde_json::to_string(&SeedState::default()).unwrap();
+        assert!(
+            !fresh.contains("arithmetic"),
+            "left out while empty: {fresh}"
+        );
     }
 }

@@ -4,7 +4,7 @@
 //! in M_{n+1}. A rerun skips completed phases, restoring π_n from `policy-stage-n/` as needed.
 use super::evaluation::{mean_std, returns, returns_timed};
 use super::run_state::{Pi0Result, SeedState, StageResult};
-use super::{Event, ProtocolConfig, RunSpec, pi0_cache, staged};
+use super::{Event, ProtocolConfig, RunSpec, arithmetic, pi0_cache, staged};
 use crate::agent::{Agent, StageInfo};
 use crate::error::{Result, io};
 use rand::rngs::StdRng;
@@ -98,6 +98,15 @@ impl<'a> SeedRun<'a> {
 
     /// Runs every phase not done yet for stages 1..=`n_stages`; returns the finished state.
     pub fn run(mut self, n_stages: usize, ui: &mut dyn FnMut(Event)) -> Result<SeedState> {
+        let fp = arithmetic();
+        if let Some(before) = self.state.note_arithmetic(fp) {
+            ui(Event::Message(format!(
+                "seed {}: resumed on a machine of arithmetic fingerprint {fp}; its earlier phases \
+                 were computed on {before}, so the remaining numbers differ from what that machine \
+                 would give",
+                self.seed
+            )));
+        }
         self.pi0(ui)?;
         for n in 0..n_stages {
             if self.state.stages.len() > n {
