@@ -12,11 +12,15 @@
 //!   N(μ_d, σ²_d) ‖ N(0, I)), both summed over dimensions and averaged over the batch, β = 10
 //!   (LUSR's value);
 //! - cross loss (the pairing SERL gives, our addition): the content of one domain decodes the other,
-//!   ‖G_{n+1}(μ_n, k_{n+1}) − s_{n+1}‖² + ‖G_n(μ_{n+1}, k_n) − s_n‖²;
+//!   with the other's class code of another sample as in the forward loss,
+//!   ‖G_{n+1}(μ_n, k′_{n+1}) − s_{n+1}‖² + ‖G_n(μ_{n+1}, k′_n) − s_n‖². (With the same sample's class
+//!   code, as before 2026-12-22, the class code alone carried the state: the content posterior
+//!   collapsed to the prior, KL 0.000 on Hopper s0 stages 1–2, and the policy on it returned
+//!   0.2 % of J_0.)
 //! - backward (cycle) loss (LUSR's): z ~ N(0, I) decoded with both domains' class codes and
 //!   re-encoded, ‖μ_n(G_n(z, k_n)) − μ_{n+1}(G_{n+1}(z, k_{n+1}))‖₁ summed over c, weight
 //!   `cycle_weight` (1);
-//! - then the policy: TD3+BC (α 2.5, as the Offline baseline) on D_n's transitions in content
+//! - then the policy: TD3+BC (α 0, behaviour cloning, as the Offline baseline) on D_n's transitions in content
 //!   space, (μ_{n+1}(s_{n+1}), a, r, μ_{n+1}(s′_{n+1})). π_{n+1}(s) = TD3+BC(μ_{n+1}(s)).
 //!
 //! Sizes: content 16, class code 8 (LUSR's), encoders and decoders ReLU 256-256, Adam 3e-4, batch
@@ -469,15 +473,15 @@ fn loss_and_grads(nets: &Nets, grads: &mut Nets, b: &Batch, cfg: &LusrConfig) ->
         }
         add_columns(&mut dh[d], h, 0, &dmu, c, 0);
         add_columns(&mut dh[d], h, c, &dlv, c, 0);
-        // Cross: ‖G_d(μ_e, k_d) − x_d‖².
-        nets.dec[d].forward_tape(&concat(&mu[e], c, &k[d], kd), n, &mut p[d].cross);
+        // Cross: ‖G_d(μ_e, roll(k_d)) − x_d‖².
+        nets.dec[d].forward_tape(&concat(&mu[e], c, &roll(&k[d], kd), kd), n, &mut p[d].cross);
         let (v, dy) = sq(p[d].cross.output(), &b.x[d], n);
         losses[2] += v;
         let din = nets.dec[d]
             .backward(&p[d].cross, &dy, Some(&mut grads.dec[d]), true)
             .expect("input gradient");
         add_columns(&mut dh[e], h, 0, &columns(&din, c + kd, 0, c), c, 0);
-        add_columns(&mut dh[d], h, 2 * c, &columns(&din, c + kd, c, kd), kd, 0);
+        add_columns(&mut dh[d], h, 2 * c, &columns(&din, c + kd, c, kd), kd, 1);
         // Cycle: ±w·sign/n on E_d(G_d(z, k_d))'s content, through both networks to k_d.
         let s = if d == 0 { 1.0 } else { -1.0 } * cfg.cycle_weight / rows;
         let mut dg = vec![0f32; n * h];
@@ -603,7 +607,7 @@ mod tests {
                 * 0.5)
                 .sum_dim(1)
                 .mean();
-            let cross = m[2 + d].forward(Tensor::cat(vec![mu[e].clone(), k[d].clone()], 1));
+            let cross = m[2 + d].forward(Tensor::cat(vec![mu[e].clone(), roll(k[d].clone())], 1));
             loss = loss + sq(fwd, xs[d].clone()) + kl * cfg.beta + sq(cross, xs[d].clone());
         }
         let back = [0, 1].map(|d| {
