@@ -1,4 +1,4 @@
-//! `serl-bench sweep` end to end in the quick preset: a grid of three runs sharing one π_0 runs
+//! `serl-bench sweep` end to end in the quick preset: a grid of four runs sharing one π_0 runs
 //! two at a time and pretrains it once; a rerun skips finished runs and reruns only a missing one;
 //! a folder made from another spec, and bad specs, are refused before anything runs; two sweeps
 //! at once over one cache train each π_0 once.
@@ -12,8 +12,8 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
-/// A quick one-stage grid on Hopper seed 0: Lapse, Offline and Lapse --no-offline, plus `extra`
-/// lines at the top level.
+/// A quick one-stage grid on Hopper seed 0: Lapse, Offline, Lapse --no-offline and Offline with
+/// fewer iterations (a `set` variant under its own name), plus `extra` lines at the top level.
 fn spec(dir: &Path, extra: &str) -> PathBuf {
     let p = dir.join("grid.toml");
     std::fs::write(
@@ -21,7 +21,8 @@ fn spec(dir: &Path, extra: &str) -> PathBuf {
         format!(
             "preset = \"quick\"\nenvs = [\"hopper\"]\nseeds = [0]\nstages = 1\n{extra}\n\
              [[run]]\nalgo = \"lapse\"\n\n[[run]]\nalgo = \"offline\"\n\n\
-             [[run]]\nalgo = \"lapse\"\nswitches = [\"no-offline\"]\n"
+             [[run]]\nalgo = \"lapse\"\nswitches = [\"no-offline\"]\n\n\
+             [[run]]\nalgo = \"offline\"\nname = \"offline-short\"\nset = [\"offline.iterations=20\"]\n"
         ),
     )
     .unwrap();
@@ -46,10 +47,11 @@ fn text(o: &Output) -> String {
     )
 }
 
-const CELLS: [&str; 3] = [
+const CELLS: [&str; 4] = [
     "lapse-hopper-s0",
     "offline-hopper-s0",
     "lapse-no-offline-hopper-s0",
+    "offline-short-hopper-s0",
 ];
 
 /// How many of the sweep's run logs trained π_0 themselves (did not load it from the cache).
@@ -82,9 +84,15 @@ fn a_grid_runs_pretrains_once_resumes_and_refuses_another_spec() {
         .filter(|e| e.path().is_dir())
         .collect();
     assert_eq!(entries.len(), 1, "one cache entry for one π_0");
-    // The table of the three runs is printed at the end.
-    assert!(text(&o).contains("| Hopper-v5 |"), "{}", text(&o));
-    assert!(text(&o).contains("lapse --no-offline"), "{}", text(&o));
+    // The table of the runs is printed at the end; the two Offline runs, one label on one task,
+    // appear under their run names.
+    let t = text(&o);
+    assert!(t.contains("| Hopper-v5 |"), "{t}");
+    assert!(t.contains("lapse --no-offline"), "{t}");
+    assert!(
+        t.contains("offline [offline]") && t.contains("offline [offline-short]"),
+        "{t}"
+    );
 
     // A rerun skips the finished runs and reruns only the one removed.
     let before = std::fs::read(out.join(CELLS[0]).join("results.json")).unwrap();
@@ -92,7 +100,7 @@ fn a_grid_runs_pretrains_once_resumes_and_refuses_another_spec() {
     let o = sweep(&dir, &p, "sw", "cache");
     assert!(o.status.success(), "{}", text(&o));
     let t = text(&o);
-    assert!(t.contains("2 run(s) already finished: skipped"), "{t}");
+    assert!(t.contains("3 run(s) already finished: skipped"), "{t}");
     assert!(
         t.contains("start  offline-hopper-s0") && !t.contains("start  lapse-hopper-s0"),
         "{t}"

@@ -119,6 +119,9 @@ struct RunEntry {
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 struct Cell {
     name: String,
+    /// The `[[run]]` it comes from (its `name`, or the name made from its method and switches).
+    #[serde(skip)]
+    run: String,
     args: Vec<String>,
     /// The π_0 cache entry folder it needs (cells with equal entries pretrain once).
     #[serde(skip)]
@@ -198,7 +201,7 @@ pub fn run(zoo: &Zoo, a: &SweepArgs) -> Result<()> {
         .filter(|d| d.join("results.json").is_file())
         .collect();
     if !dirs.is_empty() {
-        let table = serl_zoo::report::score_table(&dirs, zoo)?;
+        let table = grid_table(&out, &cells, zoo)?;
         let paper = serl_zoo::report::references(serl_zoo::report::PAPER_TABLE1)?;
         print!("{}", table.markdown(&paper));
     }
@@ -232,7 +235,7 @@ fn cells(zoo: &Zoo, spec: &Spec, out: &Path, cache: &Path) -> Result<Vec<Cell>> 
             );
         }
         let switches = switches(&r.switches).with_context(ctx)?;
-        let name = r.name.clone().unwrap_or_else(|| {
+        let run_name = r.name.clone().unwrap_or_else(|| {
             std::iter::once(r.algo.as_str())
                 .chain(r.switches.iter().map(|s| s.as_str()))
                 .collect::<Vec<_>>()
@@ -243,7 +246,7 @@ fn cells(zoo: &Zoo, spec: &Spec, out: &Path, cache: &Path) -> Result<Vec<Cell>> 
             let id = serl_envs::spec(env).with_context(ctx)?.id;
             let short = id.split('-').next().unwrap_or(id).to_lowercase();
             for &seed in seeds {
-                let name = format!("{name}-{short}-s{seed}");
+                let name = format!("{run_name}-{short}-s{seed}");
                 let run = RunArgs {
                     algo: Some(r.algo.clone()),
                     env: id.to_string(),
@@ -272,12 +275,39 @@ fn cells(zoo: &Zoo, spec: &Spec, out: &Path, cache: &Path) -> Result<Vec<Cell>> 
                 cells.push(Cell {
                     args: arguments(&run),
                     name,
+                    run: run_name.clone(),
                     pi0,
                 });
             }
         }
     }
     Ok(cells)
+}
+
+/// The score table of the grid's finished runs, each under its method's label
+/// ([`serl_zoo::report::load_labelled`]); where runs of two `[[run]]`s (say two `set` variants of
+/// one method) would share a label on a task, each is shown as `label [run]` instead.
+fn grid_table(out: &Path, cells: &[Cell], zoo: &Zoo) -> Result<serl_zoo::report::ScoreTable> {
+    let mut runs = Vec::new();
+    for c in cells {
+        let dir = out.join(&c.name);
+        if dir.join("results.json").is_file() {
+            let r = serl_zoo::report::load_labelled(&dir, zoo)?;
+            runs.push((c, r, dir));
+        }
+    }
+    let mut table = serl_zoo::report::ScoreTable::default();
+    for (c, r, dir) in &runs {
+        let shared = runs
+            .iter()
+            .any(|(o, q, _)| o.run != c.run && q.env == r.env && q.label == r.label);
+        let mut r = r.clone();
+        if shared {
+            r.label = format!("{} [{}]", r.label, c.run);
+        }
+        table.add(dir, &r)?;
+    }
+    Ok(table)
 }
 
 /// `["no-offline", "fixed-kappa=0.5"]` as (flag, value) pairs.

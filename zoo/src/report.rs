@@ -307,13 +307,19 @@ impl ScoreTable {
 pub fn score_table(dirs: &[PathBuf], zoo: &Zoo) -> Result<ScoreTable> {
     let mut t = ScoreTable::default();
     for d in dirs {
-        let mut r = crate::protocol::load_results(d)?;
-        if let Some(label) = label_from_config(d, &r, zoo)? {
-            r.label = label;
-        }
-        t.add(d, &r)?;
+        t.add(d, &load_labelled(d, zoo)?)?;
     }
     Ok(t)
+}
+
+/// The results of the run in `dir`, labelled from its resolved config where the method is
+/// registered (a switch set by hand shows as the switch), else as written.
+pub fn load_labelled(dir: &Path, zoo: &Zoo) -> Result<RunResults> {
+    let mut r = crate::protocol::load_results(dir)?;
+    if let Some(label) = label_from_config(dir, &r, zoo)? {
+        r.label = label;
+    }
+    Ok(r)
 }
 
 /// The label of the run in `dir` from its resolved config (`config.toml` without its `[run]`).
