@@ -22,5 +22,5 @@ ablations="$I/ridge6-no-offline-* $I/no-recon-*"
   echo "Run folders: Lapse \`issue13/runs/ridge6-<task>-s<seed>\`, \`--no-offline\` \`issue13/runs/ridge6-no-offline-*\`,"
   echo "\`--no-recon\` \`issue13/runs/no-recon-*\`, Offline \`../baselines/runs/offline-*\` (HalfCheetah and Ant seeds 3–4: \`offline-b-*\`)."
 } > docs/results/lapse/README.md
-baselines=$(ls -d $B/*/ | grep -v -E '/offline-|/lusr-' | sed 's#/$##')
+baselines=$(ls -d $B/*/ | grep -v -E '/offline-' | sed 's#/$##' | while read d; do [ -f $d/results.json ] && echo $d; done)
 $bin report $lapse $offline $baselines --table1 docs/results/table1.md > /dev/null
