@@ -424,28 +424,8 @@ fn loss_and_grads(nets: &Nets, grads: &mut Nets, b: &Batch, cfg: &LusrConfig) ->
     );
     let mut dh = DOMAINS.map(|_| vec![0f32; n * h]);
     let mut losses = [0f32; 4];
-    // The cycle's two re-encodings are compared with each other, so both run first.
-    for d in DOMAINS {
-        let zin = concat(&b.z, c, &k[d], kd);
-        nets.dec[d].forward_tape(&zin, n, &mut p[d].dec_z);
-        nets.enc[d].forward_tape(p[d].dec_z.output(), n, &mut p[d].enc_z);
-    }
-    let back = DOMAINS.map(|d| columns(p[d].enc_z.output(), h, 0, c));
-    let sign: Vec<f32> = back[0]
-        .iter()
-        .zip(&back[1])
-        .map(|(a, b)| match a - b {
-            v if v > 0.0 => 1.0,
-            v if v < 0.0 => -1.0,
-            _ => 0.0,
-        })
-        .collect();
-    losses[3] = back[0]
-        .iter()
-        .zip(&back[1])
-        .map(|(a, b)| (a - b).abs())
-        .sum::<f32>()
-        / n as f32;
+    let sign;
+    (losses[3], sign) = cycle_forward(nets, &mut p, &b.z, &k, cfg);
     for d in DOMAINS {
         let e = 1 - d;
         // Forward: ‖G_d(μ + e^{lv/2}ε, roll(k_d)) − x_d‖² + β·KL.
@@ -505,6 +485,35 @@ fn loss_and_grads(nets: &Nets, grads: &mut Nets, b: &Batch, cfg: &LusrConfig) ->
         nets.enc[d].backward(&p[d].enc, &dh[d], Some(&mut grads.enc[d]), false);
     }
     losses
+}
+
+/// The cycle's forward passes E_d(G_d(z, k_d)) of both domains, recorded in `p` (their re-encodings
+/// are compared with each other, so both run before any backward pass): the loss
+/// Σ_c |μ_n(·) − μ_{n+1}(·)| averaged over rows, and the sign of each difference.
+fn cycle_forward(
+    nets: &Nets,
+    p: &mut [Passes; 2],
+    z: &[f32],
+    k: &[Vec<f32>; 2],
+    cfg: &LusrConfig,
+) -> (f32, Vec<f32>) {
+    let (c, kd) = (cfg.content_dim, cfg.class_dim);
+    let n = z.len() / c;
+    for d in DOMAINS {
+        nets.dec[d].forward_tape(&concat(z, c, &k[d], kd), n, &mut p[d].dec_z);
+        nets.enc[d].forward_tape(p[d].dec_z.output(), n, &mut p[d].enc_z);
+    }
+    let back = DOMAINS.map(|d| columns(p[d].enc_z.output(), 2 * c + kd, 0, c));
+    let diff: Vec<f32> = back[0].iter().zip(&back[1]).map(|(a, b)| a - b).collect();
+    let sign = diff
+        .iter()
+        .map(|&v| match v {
+            v if v > 0.0 => 1.0,
+            v if v < 0.0 => -1.0,
+            _ => 0.0,
+        })
+        .collect();
+    (diff.iter().map(|v| v.abs()).sum::<f32>() / n as f32, sign)
 }
 
 /// The cycle-consistent VAE of both domains on D_n's pairs (module docs), on nn::dense with one
