@@ -195,13 +195,7 @@ pub fn run(zoo: &Zoo, a: &SweepArgs) -> Result<()> {
         cells.len()
     );
     let failed = execute(&out, &cells, jobs)?;
-    let dirs: Vec<PathBuf> = cells
-        .iter()
-        .map(|c| out.join(&c.name))
-        .filter(|d| d.join("results.json").is_file())
-        .collect();
-    if !dirs.is_empty() {
-        let table = grid_table(&out, &cells, zoo)?;
+    if let Some(table) = grid_table(&out, &cells, zoo)? {
         let paper = serl_zoo::report::references(serl_zoo::report::PAPER_TABLE1)?;
         print!("{}", table.markdown(&paper));
     }
@@ -286,8 +280,13 @@ fn cells(zoo: &Zoo, spec: &Spec, out: &Path, cache: &Path) -> Result<Vec<Cell>> 
 
 /// The score table of the grid's finished runs, each under its method's label
 /// ([`serl_zoo::report::load_labelled`]); where runs of two `[[run]]`s (say two `set` variants of
-/// one method) would share a label on a task, each is shown as `label [run]` instead.
-fn grid_table(out: &Path, cells: &[Cell], zoo: &Zoo) -> Result<serl_zoo::report::ScoreTable> {
+/// one method) would share a label on a task, each is shown as `label [run]` instead. None when no
+/// run has finished.
+fn grid_table(
+    out: &Path,
+    cells: &[Cell],
+    zoo: &Zoo,
+) -> Result<Option<serl_zoo::report::ScoreTable>> {
     let mut runs = Vec::new();
     for c in cells {
         let dir = out.join(&c.name);
@@ -296,18 +295,24 @@ fn grid_table(out: &Path, cells: &[Cell], zoo: &Zoo) -> Result<serl_zoo::report:
             runs.push((c, r, dir));
         }
     }
+    if runs.is_empty() {
+        return Ok(None);
+    }
+    let shared: Vec<bool> = runs
+        .iter()
+        .map(|(c, r, _)| {
+            runs.iter()
+                .any(|(o, q, _)| o.run != c.run && q.env == r.env && q.label == r.label)
+        })
+        .collect();
     let mut table = serl_zoo::report::ScoreTable::default();
-    for (c, r, dir) in &runs {
-        let shared = runs
-            .iter()
-            .any(|(o, q, _)| o.run != c.run && q.env == r.env && q.label == r.label);
-        let mut r = r.clone();
+    for ((c, mut r, dir), shared) in runs.into_iter().zip(shared) {
         if shared {
             r.label = format!("{} [{}]", r.label, c.run);
         }
-        table.add(dir, &r)?;
+        table.add(&dir, &r)?;
     }
-    Ok(table)
+    Ok(Some(table))
 }
 
 /// `["no-offline", "fixed-kappa=0.5"]` as (flag, value) pairs.

@@ -445,8 +445,9 @@ struct Batch {
     not_done: Vec<f32>,
 }
 
-/// Rows `[s | a]`: states of width `od` beside actions of width `ad`.
-fn concat_rows(s: &[f32], a: &[f32], od: usize, ad: usize) -> Vec<f32> {
+/// Rows `[s | a]`: states of width `od` beside actions of width `ad` (any two row blocks of equal
+/// row count; LUSR's decoders take `[content | class code]` with it).
+pub(crate) fn concat_rows(s: &[f32], a: &[f32], od: usize, ad: usize) -> Vec<f32> {
     s.chunks_exact(od)
         .zip(a.chunks_exact(ad))
         .flat_map(|(s, a)| s.iter().chain(a).copied())

@@ -35,7 +35,9 @@
 //! to 4 digits.
 use crate::backbones::gather_rows;
 use crate::backbones::ppo::PpoPolicy;
-use crate::backbones::td3_bc::{self, Td3BcConfig, Td3BcPolicy, Transitions};
+use crate::backbones::td3_bc::{
+    self, Td3BcConfig, Td3BcPolicy, Transitions, concat_rows as concat,
+};
 use crate::error::{AlgoError, Result};
 use crate::lapse::offline::transitions;
 use crate::lapse::reconstruction::stats;
@@ -309,14 +311,6 @@ fn normal(rng: &mut StdRng, rows: usize, c: usize) -> Vec<f32> {
     (0..rows * c).map(|_| StandardNormal.sample(rng)).collect()
 }
 
-/// Rows `[a | b]` of widths `wa` and `wb`.
-fn concat(a: &[f32], wa: usize, b: &[f32], wb: usize) -> Vec<f32> {
-    a.chunks_exact(wa)
-        .zip(b.chunks_exact(wb))
-        .flat_map(|(a, b)| a.iter().chain(b).copied())
-        .collect()
-}
-
 /// Column block `[from, from + w)` of rows of width `width`.
 fn columns(x: &[f32], width: usize, from: usize, w: usize) -> Vec<f32> {
     x.chunks_exact(width)
@@ -428,10 +422,12 @@ fn loss_and_grads(nets: &Nets, grads: &mut Nets, b: &Batch, cfg: &LusrConfig) ->
     (losses[3], sign) = cycle_forward(nets, &mut p, &b.z, &k, cfg);
     for d in DOMAINS {
         let e = 1 - d;
+        // Both decodings below take another sample's class code: k_d rolled by one row.
+        let k_rolled = roll(&k[d], kd);
         // Forward: ‖G_d(μ + e^{lv/2}ε, roll(k_d)) − x_d‖² + β·KL.
         let sd: Vec<f32> = lv[d].iter().map(|l| (0.5 * l).exp()).collect();
         let cd: Vec<f32> = (0..n * c).map(|j| mu[d][j] + sd[j] * b.eps[d][j]).collect();
-        let fin = concat(&cd, c, &roll(&k[d], kd), kd);
+        let fin = concat(&cd, &k_rolled, c, kd);
         nets.dec[d].forward_tape(&fin, n, &mut p[d].fwd);
         let (v, dy) = sq(p[d].fwd.output(), &b.x[d], n);
         losses[0] += v;
@@ -454,7 +450,7 @@ fn loss_and_grads(nets: &Nets, grads: &mut Nets, b: &Batch, cfg: &LusrConfig) ->
         add_columns(&mut dh[d], h, 0, &dmu, c, 0);
         add_columns(&mut dh[d], h, c, &dlv, c, 0);
         // Cross: ‖G_d(μ_e, roll(k_d)) − x_d‖².
-        nets.dec[d].forward_tape(&concat(&mu[e], c, &roll(&k[d], kd), kd), n, &mut p[d].cross);
+        nets.dec[d].forward_tape(&concat(&mu[e], &k_rolled, c, kd), n, &mut p[d].cross);
         let (v, dy) = sq(p[d].cross.output(), &b.x[d], n);
         losses[2] += v;
         let din = nets.dec[d]
@@ -500,7 +496,7 @@ fn cycle_forward(
     let (c, kd) = (cfg.content_dim, cfg.class_dim);
     let n = z.len() / c;
     for d in DOMAINS {
-        nets.dec[d].forward_tape(&concat(z, c, &k[d], kd), n, &mut p[d].dec_z);
+        nets.dec[d].forward_tape(&concat(z, &k[d], c, kd), n, &mut p[d].dec_z);
         nets.enc[d].forward_tape(p[d].dec_z.output(), n, &mut p[d].enc_z);
     }
     let back = DOMAINS.map(|d| columns(p[d].enc_z.output(), 2 * c + kd, 0, c));
