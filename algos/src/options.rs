@@ -461,6 +461,11 @@ impl Options for CupConfig {
                 "σ of an adapted policy in the KL, × max action",
             ),
             OptionHelp::new(
+                "guide_alpha",
+                "float",
+                "α of the guidance's own λ_g = α / mean|Q| (2.5: TD3+BC's λ at offline.alpha = 2.5)",
+            ),
+            OptionHelp::new(
                 "sources",
                 "[table]",
                 "source domains: {frame_skip = offset, reset_noise = factor} each",
@@ -477,8 +482,8 @@ impl Options for CupConfig {
             .map_err(|e| format!("source_pretrain.{e}"))?;
         check_rate("adapted_std", self.adapted_std as f64)?;
         let ok = |v: f32| v.is_finite() && v >= 0.0;
-        if !(ok(self.beta) && ok(self.max_improvement)) {
-            return Err("beta and max_improvement must be finite and ≥ 0".into());
+        if !(ok(self.beta) && ok(self.max_improvement) && ok(self.guide_alpha)) {
+            return Err("beta, max_improvement and guide_alpha must be finite and ≥ 0".into());
         }
         if let Some(d) = self
             .sources

@@ -52,6 +52,10 @@ pub struct TrainArgs {
     /// the last one bit-exactly.
     #[arg(long, default_value_t = 10)]
     pub checkpoint_every: usize,
+    /// Threads each matrix product may use (the network's; 1 keeps the run on one core). The
+    /// numbers do not depend on it.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
 }
 
 #[derive(Args, Debug)]
@@ -86,6 +90,10 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
 }
 
 pub fn train(a: &TrainArgs) -> Result<()> {
+    if a.threads == 0 {
+        bail!("--threads must be ≥ 1");
+    }
+    serl_algos::nn::dense::set_threads(a.threads);
     if a.algo == "dqn" || a.algo == "radial-dqn" {
         return super::train_dqn::train(a);
     }

@@ -22,7 +22,10 @@
 //!   policy's own σ for π_0 and the sources, `adapted_std` · a_max for an adapted TD3+BC member
 //!   (TD3's exploration noise);
 //! - the term is multiplied by TD3+BC's λ = α / mean|Q| as its Q term is, so that its weight
-//!   relative to the Q term is CUP's;
+//!   relative to the Q term is CUP's. The guidance has its own α, `guide_alpha` (2.5, TD3+BC's
+//!   published α): λ_g = guide_alpha / mean|Q|, equal to λ at `offline.alpha = 2.5`. So the term
+//!   keeps that scale when the backbone runs at another α — at α = 0 (the Offline baseline's
+//!   preset, behaviour cloning on D_n) λ is 0 and would switch the guidance off;
 //! - randomised domains: each source is plain PPO with π_0's budget in M_0 made with other
 //!   Gymnasium keywords ([`CupDomain`]: frame skip shifted, reset noise scaled) — dynamics
 //!   randomisation as in CUP's multi-task sources; the paper does not say which randomisation.
@@ -93,6 +96,9 @@ pub struct CupConfig {
     pub max_improvement: f32,
     /// σ of an adapted (deterministic) member in the KL, × a_max (TD3's exploration noise 0.1).
     pub adapted_std: f32,
+    /// The α of the guidance's own λ_g = α / mean|Q| (module doc; TD3+BC's published 2.5, so at
+    /// `offline.alpha = 2.5` λ_g is TD3+BC's λ).
+    pub guide_alpha: f32,
     /// One source policy per domain.
     pub sources: Vec<CupDomain>,
     /// The sources' training in their domains (plain PPO, π_0's budget).
@@ -106,6 +112,7 @@ impl Default for CupConfig {
             beta: 30.0,
             max_improvement: 3e-3,
             adapted_std: 0.1,
+            guide_alpha: 2.5,
             sources: vec![
                 CupDomain {
                     frame_skip: -1,
@@ -171,6 +178,8 @@ pub struct Guide {
     inv_var: Vec<Vec<f32>>,
     beta: f32,
     cap: f32,
+    /// The guidance's own α (None: TD3+BC's λ).
+    alpha: Option<f32>,
     pub stats: GuideStats,
 }
 
@@ -194,13 +203,20 @@ impl Guide {
             inv_var,
             beta,
             cap,
+            alpha: None,
             stats,
         }
+    }
+
+    /// Scales the term by λ_g = `alpha` / mean|Q(s, π(s))| instead of TD3+BC's λ (None keeps λ).
+    pub fn with_alpha(self, alpha: Option<f32>) -> Self {
+        Self { alpha, ..self }
     }
 }
 
 impl ActorTerm for Guide {
-    /// λ · β · mean_s w(s) · Σ_d (π_d(s) − μ_{k,d})² / (2σ²_{k,d}) and its gradient.
+    /// λ · β · mean_s w(s) · Σ_d (π_d(s) − μ_{k,d})² / (2σ²_{k,d}) and its gradient (λ_g for λ
+    /// with an own α).
     fn value_and_grad(
         &mut self,
         rows: &[usize],
@@ -221,6 +237,11 @@ impl ActorTerm for Guide {
             .collect();
         let q: Vec<Vec<f32>> = gathered.iter().map(|a| critic(a)).collect();
         let (mut value, mut grad) = (0f32, vec![0f32; b * ad]);
+        let lambda = match self.alpha {
+            // As TD3+BC computes its λ (td3_bc.rs), so λ_g equals λ bit for bit at the same α.
+            Some(alpha) => alpha / (q_pi.iter().map(|v| v.abs()).sum::<f32>() / b as f32).max(1e-6),
+            None => lambda,
+        };
         let scale = lambda * self.beta / b as f32;
         self.stats.states += b as u64;
         for r in 0..b {
@@ -279,7 +300,8 @@ pub fn adapt(
         .iter()
         .map(|m| m.inv_var(ad, max_action, cfg.adapted_std))
         .collect();
-    let mut guide = Guide::new(actions, inv_var, ad, cfg.beta, cfg.max_improvement);
+    let mut guide = Guide::new(actions, inv_var, ad, cfg.beta, cfg.max_improvement)
+        .with_alpha(Some(cfg.guide_alpha));
     let td3 = Td3BcConfig {
         seed,
         ..cfg.offline.clone()
@@ -361,6 +383,26 @@ mod tests {
             0.5 * 30.0 / 3.0 * 0.03 * ((0.0f32 - 0.9).powi(2) * 2.0 + (0.1f32 + 0.9).powi(2) * 0.5)
                 / 2.0;
         assert!((v - want).abs() < 1e-6, "{v} vs {want}");
+    }
+
+    /// With its own α the guidance is scaled by α / mean|Q̃_0| whatever TD3+BC's λ is (0 at
+    /// α = 0), and equals the λ-scaled term when λ has that value.
+    #[test]
+    fn an_own_alpha_scales_the_guidance_without_the_backbones_lambda() {
+        let ad = 1;
+        let actions = vec![vec![0.5, -0.5]];
+        let run = |alpha: Option<f32>, lambda: f32| {
+            let mut g =
+                Guide::new(actions.clone(), vec![vec![1.0]], ad, 30.0, 3e-3).with_alpha(alpha);
+            let mut critic = |a: &[f32]| -> Vec<f32> { a.iter().map(|v| v + 20.0).collect() };
+            g.value_and_grad(&[0, 1], &[0.0, 0.0], &[10.0, 30.0], lambda, &mut critic)
+        };
+        let (off, _) = run(None, 0.0);
+        assert_eq!(off, 0.0, "λ = 0 switches TD3+BC-scaled guidance off");
+        let (own, grad) = run(Some(2.5), 0.0);
+        let (same, grad_same) = run(None, 2.5 / 20.0);
+        assert!(own > 0.0);
+        assert_eq!((own, grad), (same, grad_same));
     }
 
     #[test]

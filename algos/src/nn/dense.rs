@@ -12,6 +12,7 @@
 //! tests/dense_engine.rs checks outputs and gradients against burn's autodiff on the same weights.
 use super::mlp::{Activation, Mlp};
 use burn::tensor::Device;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// A network's parameters (or gradients of the same shapes), per layer.
 #[derive(Clone, Debug, PartialEq)]
@@ -44,8 +45,25 @@ impl Tape {
     }
 }
 
+/// Threads a matrix product may use ([`set_threads`]).
+static THREADS: AtomicUsize = AtomicUsize::new(1);
+
+/// Lets every product of `nn` use up to `n` threads (as `torch.set_num_threads`; 1, the default,
+/// keeps each process on one core, which a sweep of N jobs on N cores wants). The numbers do not
+/// depend on it: gemm splits a product's rows and columns among threads, never its sums (each
+/// output is reduced over k in the same order), and a test pins that bit for bit.
+pub fn set_threads(n: usize) {
+    THREADS.store(n.max(1), Ordering::Relaxed);
+}
+
+/// The threads a product may use.
+pub fn threads() -> usize {
+    THREADS.load(Ordering::Relaxed)
+}
+
 /// `dst = [dst +] A·B` for row-major `A` `[m, k]` and `B` `[k, n]` given by (data, row stride,
-/// column stride), so that transposes are strides; `dst` is row-major `[m, n]`. One thread.
+/// column stride), so that transposes are strides; `dst` is row-major `[m, n]`. Up to
+/// [`threads`] threads (gemm keeps small products on one).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn matmul(
     m: usize,
@@ -80,7 +98,10 @@ pub(crate) fn matmul(
             false,
             false,
             false,
-            gemm::Parallelism::None,
+            match threads() {
+                1 => gemm::Parallelism::None,
+                n => gemm::Parallelism::Rayon(n),
+            },
         );
     }
 }
@@ -482,6 +503,60 @@ impl Drop for FlushSubnormals {
         // SAFETY: restores the mode saved by `new` on this thread.
         unsafe {
             std::arch::x86_64::_mm_setcsr(self.saved);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Products big enough for gemm to split among threads give the same bits on 1 and 2 threads
+    /// (plain, transposed and accumulating, as the conv and dense passes call them).
+    #[test]
+    fn a_product_on_two_threads_equals_one_bit_for_bit() {
+        let mut seed = 7u64;
+        let mut data = |n: usize| -> Vec<f32> {
+            (0..n)
+                .map(|_| {
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (seed >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+                })
+                .collect()
+        };
+        for &(m, n, k) in &[
+            (12_800, 16, 64),
+            (64, 16, 12_800),
+            (32, 256, 2_592),
+            (300, 300, 300),
+        ] {
+            let (a, b, init) = (data(m * k), data(k * n), data(m * n));
+            let run = |threads: usize, accumulate: bool, transposed: bool| {
+                set_threads(threads);
+                let mut dst = init.clone();
+                let a_strides = if transposed { (1, m) } else { (k, 1) };
+                matmul(
+                    m,
+                    n,
+                    k,
+                    &mut dst,
+                    accumulate,
+                    (&a, a_strides.0, a_strides.1),
+                    (&b, n, 1),
+                );
+                set_threads(1);
+                dst
+            };
+            for (acc, tr) in [(false, false), (true, false), (false, true)] {
+                let one: Vec<u32> = run(1, acc, tr).iter().map(|v| v.to_bits()).collect();
+                let two: Vec<u32> = run(2, acc, tr).iter().map(|v| v.to_bits()).collect();
+                assert!(
+                    one == two,
+                    "{m}×{k}·{k}×{n} (accumulate {acc}, transposed {tr})"
+                );
+            }
         }
     }
 }
