@@ -433,6 +433,19 @@ fn train_dqn_on_pong_writes_its_run_folder() {
         ],
         "image observations",
     );
+    let b = bad.to_str().unwrap();
+    let zero = [
+        "train",
+        "--algo",
+        "dqn",
+        "--env",
+        "pong",
+        "--out",
+        b,
+        "--threads",
+        "0",
+    ];
+    fails_with(&zero, "--threads must be ≥ 1");
     assert!(!bad.exists());
     let _ = std::fs::remove_dir_all(dir);
 }

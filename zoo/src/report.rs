@@ -259,7 +259,8 @@ impl ScoreTable {
                 } else {
                     String::new()
                 };
-                format!("{m:.2} ({} tasks){theirs}", v.len())
+                let tasks = if v.len() == 1 { "task" } else { "tasks" };
+                format!("{m:.2} ({} {tasks}){theirs}", v.len())
             })
             .collect();
         out += &format!("| Overall | {} |\n", overall.join(" | "));
@@ -489,6 +490,6 @@ mod tests {
             overall.contains("77.50 (2 tasks)<br>paper 91.45"),
             "{overall}"
         );
-        assert!(overall.contains("10.00 (1 tasks) |"), "{overall}");
+        assert!(overall.contains("10.00 (1 task) |"), "{overall}");
     }
 }
