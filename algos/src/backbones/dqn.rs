@@ -13,7 +13,10 @@
 //! - `n_step` returns (Sutton 1988; Rainbow's multi-step target): y = Σ_{k<n} γ^k r_{t+k} +
 //!   γ^n (1 − d) Q′(s_{t+n}, a′), the window cut at an episode's end;
 //! - `dueling` (Wang et al. 2016): the network's last layer has 1 + |A| outputs (V, A) and
-//!   Q = V + A − mean(A).
+//!   Q = V + A − mean(A);
+//! - `per`: prioritized replay (Schaul et al. 2016, [`super::prioritized_replay`]): minibatches
+//!   drawn in proportion to |δ|^α, each loss weighted by its importance weight. RADIAL's robust
+//!   term stays unweighted.
 //!
 //! The network ([`crate::nn::conv::ConvNet`]) is `conv` convolutions (ReLU, valid padding) then
 //! fully connected `hidden` layers; `conv = []` makes it an MLP on the flattened frame.
@@ -32,6 +35,7 @@
 //! uses min(δ², |δ|), which differs by at most a factor 2 in scale.
 use super::dqn_checkpoint::{self, DqnSaved, RowBits};
 use super::ez_greedy::{self, Explorer, Running};
+use super::prioritized_replay::{PerConfig, Priorities};
 use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::conv::{ConvNet, ConvSpec, ConvTape, IbpTape};
@@ -88,6 +92,8 @@ pub struct DqnConfig {
     pub n_step: usize,
     /// RADIAL-DQN's robust loss (None: plain DQN).
     pub radial: Option<RadialConfig>,
+    /// Prioritized replay ([`super::prioritized_replay`]; None: uniform draws).
+    pub per: Option<PerConfig>,
     pub seed: u64,
 }
 
@@ -123,6 +129,7 @@ impl Default for DqnConfig {
             double: true,
             n_step: 1,
             radial: None,
+            per: None,
             seed: 0,
         }
     }
@@ -315,6 +322,9 @@ fn scale_rows_into<'a>(rows: impl Iterator<Item = &'a [u8]>, out: &mut Vec<f32>)
     }
 }
 
+/// A minibatch's slots and their loss weights.
+type Batch = (Vec<usize>, Vec<f32>);
+
 /// The replay buffer: observation t at slot t mod capacity, with its action, reward and end.
 struct Replay {
     dim: usize,
@@ -327,11 +337,14 @@ struct Replay {
     terminal: Vec<bool>,
     len: usize,
     next: usize,
+    /// The slots' priorities under prioritized replay (None: uniform draws).
+    prio: Option<Priorities>,
 }
 
 impl Replay {
-    fn new(dim: usize, cap: usize) -> Self {
+    fn new(dim: usize, cap: usize, per: Option<&PerConfig>) -> Self {
         Self {
+            prio: per.map(|c| Priorities::new(c.clone(), cap)),
             dim,
             cap,
             obs: vec![0; dim * cap],
@@ -349,6 +362,9 @@ impl Replay {
         self.obs[i * self.dim..(i + 1) * self.dim].copy_from_slice(s);
         (self.actions[i], self.rewards[i], self.terminal[i]) = (a, r, terminated);
         self.last_obs[i] = end_obs;
+        if let Some(p) = &mut self.prio {
+            p.stored(i);
+        }
         self.next = (i + 1) % self.cap;
         self.len = (self.len + 1).min(self.cap);
     }
@@ -360,6 +376,31 @@ impl Replay {
                 return i;
             }
         }
+    }
+    /// `bs` slots with complete `n`-step windows and their loss weights: uniform draws of
+    /// weight 1, or stratified prioritized draws with their importance weights at `beta` over
+    /// the minibatch's largest ([`super::prioritized_replay`]; a draw whose window is incomplete
+    /// is drawn again from the whole mass).
+    fn sample_batch(&self, bs: usize, n: usize, beta: f64, rng: &mut impl Rng) -> Batch {
+        let Some(p) = &self.prio else {
+            return (
+                (0..bs).map(|_| self.sample(n, rng)).collect(),
+                vec![1.0; bs],
+            );
+        };
+        let seg = p.total() / bs as f64;
+        let idx: Vec<usize> = (0..bs)
+            .map(|k| {
+                let mut i = p.find((k as f64 + rng.random::<f64>()) * seg);
+                while self.window(i, n, 1.0).is_none() {
+                    i = p.find(rng.random::<f64>() * p.total());
+                }
+                i
+            })
+            .collect();
+        let w: Vec<f64> = idx.iter().map(|&i| p.weight(i, self.len, beta)).collect();
+        let max = w.iter().copied().fold(0.0, f64::max);
+        (idx, w.iter().map(|&v| (v / max) as f32).collect())
     }
     /// The `n`-step return from slot `i`: (Σ_k γ^k r_{i+k}, the bootstrap's discount — γ^m after
     /// m rewards, 0 when the episode terminated — and the slot whose next observation is
@@ -434,6 +475,9 @@ impl DqnConfig {
             ));
         }
         ez_greedy::check_mu(self.ez_mu)?;
+        if let Some(p) = &self.per {
+            p.check().map_err(AlgoError::Invalid)?;
+        }
         if let Some(r) = &self.radial {
             let unit = |x: f64| (0.0..=1.0).contains(&x);
             if !unit(r.kappa as f64)
@@ -472,14 +516,14 @@ struct Learner {
 /// One minibatch update at radius `eps` (RADIAL's term when > 0); returns the loss.
 fn update(
     l: &mut Learner,
-    rb: &Replay,
+    rb: &mut Replay,
     cfg: &DqnConfig,
     a: usize,
-    eps: f32,
+    (eps, beta): (f32, f64),
     rng: &mut ChaCha12Rng,
 ) -> f32 {
     let (bs, dim) = (cfg.batch_size, rb.dim);
-    let idx: Vec<usize> = (0..bs).map(|_| rb.sample(cfg.n_step, rng)).collect();
+    let (idx, weights) = rb.sample_batch(bs, cfg.n_step, beta, rng);
     let windows: Vec<(f32, f32, usize)> = idx
         .iter()
         .map(|&i| {
@@ -510,12 +554,16 @@ fn update(
         let (ret, disc, _) = windows[k];
         let y = ret + disc * q2t[k * a + next];
         let d = q[k * a + rb.actions[i]] - y;
-        loss += if d.abs() <= 1.0 {
+        let huber = if d.abs() <= 1.0 {
             0.5 * d * d
         } else {
             d.abs() - 0.5
         };
-        dq[k * a + rb.actions[i]] = kappa * d.clamp(-1.0, 1.0) / bs as f32;
+        loss += weights[k] * huber;
+        dq[k * a + rb.actions[i]] = kappa * weights[k] * d.clamp(-1.0, 1.0) / bs as f32;
+        if let Some(p) = &mut rb.prio {
+            p.update(i, d);
+        }
     }
     let mut loss = kappa * loss / bs as f32;
     let dout = uncombine(&dq, a, cfg.dueling);
@@ -651,7 +699,7 @@ fn start(
     let Some(c) = ck else {
         return Ok((0, Vec::new(), 0.0, Running::default()));
     };
-    let Some(r) = dqn_checkpoint::load(c.ck, &fingerprint(c, cfg), &l.q, a)? else {
+    let Some(r) = dqn_checkpoint::load(c.ck, &fingerprint(c, cfg), &l.q, (a, rb.cap))? else {
         return Ok((0, Vec::new(), 0.0, Running::default()));
     };
     for &action in &r.actions {
@@ -660,6 +708,11 @@ fn start(
     let obs_hash = dqn_checkpoint::fnv1a(image_bytes(&ep.obs)?);
     if ep.ret.to_bits() != r.state.episode_return || obs_hash != r.state.obs_hash {
         return Err(dqn_checkpoint::replay_mismatch(c.ck));
+    }
+    match (&mut rb.prio, &r.priorities) {
+        (Some(p), Some((leaves, max_p))) => p.restore(leaves, *max_p),
+        (None, None) => {}
+        _ => return Err(dqn_checkpoint::replay_mismatch(c.ck)),
     }
     *rng = r.state.rng.restore().map_err(|m| AlgoError::Checkpoint {
         path: c.ck.dir.display().to_string(),
@@ -695,7 +748,7 @@ fn train_loop(
         s2: Vec::new(),
         q,
     };
-    let mut rb = Replay::new(dim, cfg.buffer_size);
+    let mut rb = Replay::new(dim, cfg.buffer_size, cfg.per.as_ref());
     let mut ep = Episode {
         obs: env.reset(Some(cfg.seed))?.0,
         ret: 0.0,
@@ -722,7 +775,11 @@ fn train_loop(
                 .radial
                 .as_ref()
                 .map_or(0.0, |r| r.eps_at(step, cfg.total_steps));
-            loss = update(&mut l, &rb, cfg, a, eps, &mut rng);
+            let beta = cfg
+                .per
+                .as_ref()
+                .map_or(1.0, |p| p.beta_at(step, cfg.total_steps));
+            loss = update(&mut l, &mut rb, cfg, a, (eps, beta), &mut rng);
         }
         if step % cfg.target_update == 0 {
             l.target = l.q.clone();
@@ -743,7 +800,9 @@ fn train_loop(
                     log.clone(),
                     explorer.running,
                 );
-                dqn_checkpoint::save(c.ck, &state, (&l.q, &l.target, &l.adam), &pending)?;
+                let prio = rb.prio.as_ref().map(|p| p.snapshot(rb.cap));
+                let nets = (&l.q, &l.target, &l.adam);
+                dqn_checkpoint::save(c.ck, &state, nets, &pending, prio.as_ref())?;
                 pending.clear();
             }
             _ => {}
@@ -861,7 +920,7 @@ mod tests {
     /// newest step.
     #[test]
     fn n_step_windows_stop_at_episode_ends() {
-        let mut rb = Replay::new(1, 8);
+        let mut rb = Replay::new(1, 8, None);
         for (r, term) in [(1.0, false), (2.0, false), (4.0, true), (8.0, false)] {
             rb.push(&[0], 0, r, term, term.then(|| vec![9]));
         }
@@ -879,6 +938,11 @@ mod tests {
     fn dqn_learns_a_contextual_bandit_and_repeats_with_a_seed() {
         let cfg = bandit_config(3000);
         let p = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
+        let per = DqnConfig {
+            per: Some(PerConfig::default()),
+            ..cfg.clone()
+        };
+        let p_per = train(&mut Lights::new(), &per, &mut |_| {}).unwrap();
         for good in 0..2 {
             let mut data = vec![0u8; 2];
             data[good] = 255;
@@ -889,6 +953,7 @@ mod tests {
                 data,
             });
             assert_eq!(p.act(&obs).unwrap(), good);
+            assert_eq!(p_per.act(&obs).unwrap(), good, "with prioritized replay");
         }
         let again = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
         assert_eq!(
@@ -923,11 +988,10 @@ mod tests {
     }
 
     /// A run interrupted after three checkpoints and started again ends with the network and
-    /// log of the run that was never interrupted; another run's settings and a damaged action
-    /// record are refused.
+    /// log of the run that was never interrupted, with uniform and with prioritized replay (its
+    /// priorities restored); another run's settings and a damaged action record are refused.
     #[test]
     fn an_interrupted_run_resumes_bit_exactly() {
-        use std::panic::{AssertUnwindSafe, catch_unwind};
         // εz-greedy with a high ε: random actions are running at the checkpoints.
         let cfg = DqnConfig {
             n_step: 3,
@@ -935,7 +999,19 @@ mod tests {
             eps_end: 0.3,
             ..bandit_config(1500)
         };
-        let dir = std::env::temp_dir().join(format!("serl-dqn-resume-{}", std::process::id()));
+        resumes_bit_exactly(&cfg, "uniform");
+        let per = DqnConfig {
+            per: Some(PerConfig::default()),
+            ..cfg
+        };
+        resumes_bit_exactly(&per, "per");
+    }
+
+    fn resumes_bit_exactly(cfg: &DqnConfig, tag: &str) {
+        use std::panic::{AssertUnwindSafe, catch_unwind};
+        let cfg = cfg.clone();
+        let name = format!("serl-dqn-resume-{tag}-{}", std::process::id());
+        let dir = std::env::temp_dir().join(name);
         let _ = std::fs::remove_dir_all(&dir);
         let ck = TrainCheckpoint {
             dir: dir.clone(),

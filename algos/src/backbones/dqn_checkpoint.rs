@@ -10,7 +10,9 @@
 //!   sampling), the last loss, the log rows so far, and — to check the replay — the running
 //!   episode's return and a hash of the current observation;
 //! - `q/` and `target/` (the online and target networks, [`ConvNet::save`]), `q.adam` (Adam's
-//!   moments).
+//!   moments);
+//! - under prioritized replay, `replay.priorities`: the largest priority seen, then each slot's
+//!   p^α, as little-endian `f64` ([`super::prioritized_replay::Priorities::snapshot`]).
 //!
 //! The replay buffer (up to hundreds of MB of frames) is not written: `dir/actions.f32` holds
 //! every action taken, and a resume replays them from the seeded reset through the same
@@ -83,20 +85,54 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
     })
 }
 
-/// Appends the actions since the last checkpoint to the record, then writes the checkpoint.
+/// The replay's priorities as a checkpoint keeps them: each slot's p^α and the largest p.
+pub type Snapshot = (Vec<f64>, f64);
+
+const PRIORITIES: &str = "replay.priorities";
+
+/// Appends the actions since the last checkpoint to the record, then writes the checkpoint
+/// (with the replay's priorities under prioritized replay).
 pub fn save(
     ck: &TrainCheckpoint,
     state: &DqnSaved,
     (q, target, adam): (&ConvNet, &ConvNet, &Adam),
     new_actions: &[usize],
+    priorities: Option<&Snapshot>,
 ) -> Result<()> {
     let record: Vec<f32> = new_actions.iter().map(|&a| a as f32).collect();
     train_checkpoint::append_actions(ck, &record)?;
     train_checkpoint::save_state(ck, state, &|dir: &Path| {
         q.save(&dir.join("q"), serde_json::json!({}))?;
         target.save(&dir.join("target"), serde_json::json!({}))?;
+        if let Some((leaves, max_p)) = priorities {
+            let bytes: Vec<u8> = std::iter::once(max_p)
+                .chain(leaves)
+                .flat_map(|v| v.to_le_bytes())
+                .collect();
+            let path = dir.join(PRIORITIES);
+            std::fs::write(&path, bytes).map_err(|e| bad(&path, e.to_string()))?;
+        }
         save_adam(&dir.join("q.adam"), "dqn", adam)
     })
+}
+
+/// The priorities a checkpoint kept for `cap` slots, if it kept any.
+fn read_priorities(dir: &Path, cap: usize) -> Result<Option<Snapshot>> {
+    let path = dir.join(PRIORITIES);
+    let Ok(bytes) = std::fs::read(&path) else {
+        return Ok(None);
+    };
+    if bytes.len() != 8 * (cap + 1) {
+        return Err(bad(
+            &path,
+            format!("{} bytes, not {} slots' priorities", bytes.len(), cap),
+        ));
+    }
+    let v: Vec<f64> = bytes
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect();
+    Ok(Some((v[1..].to_vec(), v[0])))
 }
 
 /// What a resume puts back: the state, the two networks, Adam, and the recorded actions.
@@ -106,16 +142,18 @@ pub struct Restored {
     pub target: ConvNet,
     pub adam: Adam,
     pub actions: Vec<usize>,
+    /// The replay's priorities, if the run kept them ([`save`]).
+    pub priorities: Option<Snapshot>,
 }
 
 /// Reads the checkpoint of the run `fingerprint` in `ck.dir`, if there is one; `fresh` is the
-/// freshly built network, whose shapes the saved ones must have. With none, removes what a fresh
-/// run must not find (actions recorded after no checkpoint).
+/// freshly built network, whose shapes the saved ones must have, and `cap` the replay's slots.
+/// With none, removes what a fresh run must not find (actions recorded after no checkpoint).
 pub fn load(
     ck: &TrainCheckpoint,
     fingerprint: &serde_json::Value,
     fresh: &ConvNet,
-    actions: usize,
+    (actions, cap): (usize, usize),
 ) -> Result<Option<Restored>> {
     let Some((dir, state)) = train_checkpoint::load_state::<DqnSaved>(ck, DQN_FORMAT, fingerprint)?
     else {
@@ -144,12 +182,14 @@ pub fn load(
                 .ok_or_else(|| bad(&dir, format!("recorded action {a} is not one of {actions}")))
         })
         .collect::<Result<_>>()?;
+    let priorities = read_priorities(&dir, cap)?;
     Ok(Some(Restored {
         state,
         q,
         target,
         adam,
         actions,
+        priorities,
     }))
 }
 

@@ -11,6 +11,7 @@
 //! - [`ppo_loss`]: PPO's minibatch loss and its hand-written gradient (plain buffers);
 //! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021);
 //! - [`dqn`]: DQN (dueling, double) on frames with RADIAL-DQN's robust loss as a setting;
+//! - [`prioritized_replay`]: prioritized replay's sum tree and importance weights (DQN's `per`);
 //! - [`dqn_checkpoint`]: DQN's bit-exact resume (its state file, networks and the replay of its
 //!   recorded actions), on `train_checkpoint`'s layout;
 //! - [`pixel_attack`]: the PGD attack on a Q-network's greedy action and the attacked return;
@@ -34,6 +35,7 @@ pub mod ppo;
 pub mod ppo_hooks;
 pub mod ppo_log;
 pub mod ppo_loss;
+pub mod prioritized_replay;
 pub mod td3_bc;
 pub mod train_checkpoint;
 pub mod wocar_ppo;
