@@ -44,7 +44,8 @@ pub struct TrainArgs {
     #[arg(long)]
     pub dqn_preset: Option<String>,
     /// DQN: a setting of DqnConfig, e.g. --dqn n_step=3 --dqn learning_rate=2.5e-4
-    /// --dqn 'conv=[{"channels":16,"kernel":4,"stride":2}]' (repeatable; values in JSON).
+    /// --dqn 'conv=[{"channels":16,"kernel":4,"stride":2}]' --dqn 'per={}' (prioritized replay at
+    /// α = 0.6, β_0 = 0.4) (repeatable; values in JSON).
     #[arg(long = "dqn", value_name = "KEY=VALUE")]
     pub dqn_sets: Vec<String>,
     /// Iterations (rollouts of 2,048 steps; DQN: 2,048 agent steps each) between training

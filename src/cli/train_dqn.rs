@@ -355,4 +355,15 @@ mod tests {
         let bad = cfg_of(&["--env", "pong", "--dqn", "ez_mu=-1"]).unwrap_err();
         assert!(format!("{bad:#}").contains("ez_mu"), "{bad:#}");
     }
+
+    /// `--dqn per={}` turns prioritized replay on at its defaults; a bad α is refused before the
+    /// run folder is written.
+    #[test]
+    fn per_is_a_setting() {
+        assert_eq!(cfg_of(&["--env", "pong"]).unwrap().per, None);
+        let per = cfg_of(&["--env", "pong", "--dqn", "per={}"]).unwrap().per;
+        assert_eq!(per, Some(serl_algos::backbones::prioritized_replay::PerConfig::default()));
+        let bad = cfg_of(&["--env", "pong", "--dqn", r#"per={"alpha":2}"#]).unwrap_err();
+        assert!(format!("{bad:#}").contains("alpha"), "{bad:#}");
+    }
 }
