@@ -40,7 +40,9 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = super::train_dqn::DEFAULT_STACK)]
     pub stack: usize,
     /// DQN: `radial` takes RADIAL-DQN's observation and actions (one 84×84 frame, no stack; the
-    /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack.
+    /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack;
+    /// `small` the best measured Pong learner (a smaller network at one update per step, a 10k
+    /// buffer, 3-step returns, prioritized replay; docs/games/README.md).
     #[arg(long)]
     pub dqn_preset: Option<String>,
     /// DQN: a setting of DqnConfig, e.g. --dqn n_step=3 --dqn learning_rate=2.5e-4

@@ -14,7 +14,9 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use serl_algos::backbones::dqn::{self, DqnConfig, DqnPolicy, RadialConfig};
 use serl_algos::backbones::pixel_attack::{self, PgdAttack};
+use serl_algos::backbones::prioritized_replay::PerConfig;
 use serl_algos::backbones::train_checkpoint::{self, TrainCheckpoint};
+use serl_algos::nn::conv::ConvSpec;
 use serl_envs::wrappers::{
     AtariConfig, AtariPreprocessing, ClipReward, FrameStackObservation, RestrictActions,
 };
@@ -32,7 +34,8 @@ fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
     match a.dqn_preset.as_deref() {
         None => Ok((a.screen, a.stack, None)),
         Some("radial") => Ok((84, 1, radial_actions(id))),
-        Some(p) => bail!("unknown --dqn-preset `{p}`; known: radial"),
+        Some("small") => Ok((a.screen, a.stack, None)),
+        Some(p) => bail!("unknown --dqn-preset `{p}`; known: radial, small"),
     }
 }
 
@@ -90,9 +93,13 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
         ez_mu: if id == "FreewayNative-v0" { 2.0 } else { 0.0 },
         ..DqnConfig::default()
     };
-    if a.dqn_preset.as_deref() == Some("radial") {
-        cfg.conv = dqn::NATURE_CNN.to_vec();
-        cfg.hidden = vec![512];
+    match a.dqn_preset.as_deref() {
+        Some("radial") => {
+            cfg.conv = dqn::NATURE_CNN.to_vec();
+            cfg.hidden = vec![512];
+        }
+        Some("small") => small_preset(&mut cfg),
+        _ => {}
     }
     let mut v = serde_json::to_value(&cfg)?;
     for kv in &a.dqn_sets {
@@ -113,6 +120,27 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
     let cfg: DqnConfig = serde_json::from_value(v).context("--dqn: a value of the wrong type")?;
     cfg.validate()?;
     Ok(cfg)
+}
+
+/// `--dqn-preset small`: the best measured Pong learner (docs/games/README.md, "DQN π_0": −12.3
+/// greedy after 300k steps in 27 minutes): the network 16@4s2 → 16@3s2 → 128, one update per
+/// agent step from a full 10k buffer, 3-step returns, prioritized replay, ε decayed over the first
+/// 100k steps (the settings of Lapan's *Deep Reinforcement Learning Hands-On* Pong examples on a
+/// smaller network).
+fn small_preset(cfg: &mut DqnConfig) {
+    let conv = |channels, kernel| ConvSpec {
+        channels,
+        kernel,
+        stride: 2,
+    };
+    cfg.conv = vec![conv(16, 4), conv(16, 3)];
+    cfg.hidden = vec![128];
+    cfg.train_freq = 1;
+    cfg.buffer_size = 10_000;
+    cfg.learning_starts = 10_000;
+    cfg.n_step = 3;
+    cfg.per = Some(PerConfig::default());
+    cfg.eps_fraction = (100_000.0 / cfg.total_steps.max(1) as f64).min(1.0);
 }
 
 /// The training checkpoint of `a.out` (module doc) and, when the run resumes from it, the step
@@ -362,8 +390,60 @@ mod tests {
     fn per_is_a_setting() {
         assert_eq!(cfg_of(&["--env", "pong"]).unwrap().per, None);
         let per = cfg_of(&["--env", "pong", "--dqn", "per={}"]).unwrap().per;
-        assert_eq!(per, Some(serl_algos::backbones::prioritized_replay::PerConfig::default()));
+        assert_eq!(per, Some(PerConfig::default()));
         let bad = cfg_of(&["--env", "pong", "--dqn", r#"per={"alpha":2}"#]).unwrap_err();
         assert!(format!("{bad:#}").contains("alpha"), "{bad:#}");
+    }
+
+    /// `--dqn-preset small` is the small-network Pong learner of docs/games/README.md (its
+    /// settings as the committed run's config.json has them, ε over 100k steps); `--dqn` still
+    /// overrides it; an unknown preset names the known ones.
+    #[test]
+    fn the_small_preset_is_the_committed_pong_run() {
+        let small = [
+            "--env",
+            "pong",
+            "--dqn-preset",
+            "small",
+            "--steps",
+            "300000",
+        ];
+        let cfg = cfg_of(&small).unwrap();
+        let run = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/docs/results/dqn/pong-small-tf1-per-300k/config.json"
+        ))
+        .unwrap();
+        let want: DqnConfig = serde_json::from_value(
+            serde_json::from_str::<serde_json::Value>(&run).unwrap()["dqn"].clone(),
+        )
+        .unwrap();
+        assert_eq!(cfg.eps_fraction, 1.0 / 3.0);
+        assert_eq!(
+            DqnConfig {
+                eps_fraction: 0.33,
+                seed: 1,
+                ..cfg
+            },
+            want
+        );
+        let wide = cfg_of(&[&small[..], &["--dqn", "hidden=[256]"]].concat()).unwrap();
+        assert_eq!(wide.hidden, vec![256]);
+        let a = Cli::try_parse_from([
+            "train",
+            "--algo",
+            "dqn",
+            "--out",
+            "x",
+            "--dqn-preset",
+            "big",
+        ])
+        .unwrap()
+        .train;
+        let bad = pipeline(&a, "PongNative-v0").unwrap_err();
+        assert!(
+            format!("{bad:#}").contains("known: radial, small"),
+            "{bad:#}"
+        );
     }
 }
