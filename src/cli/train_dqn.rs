@@ -435,6 +435,8 @@ mod tests {
             "dqn",
             "--out",
             "x",
+            "--env",
+            "pong",
             "--dqn-preset",
             "big",
         ])
