@@ -31,7 +31,9 @@ fi
 if [ "$(id -u)" -ne 0 ]; then
   fail "must run as root (it installs packages and starts system daemons)"
 fi
-# One start at a time (two test processes may call it at once).
+# One start at a time (two test processes may call it at once). The daemons are started with the
+# lock's descriptor closed (9>&-): one that kept it would hold the lock for its lifetime and make
+# every later call wait forever.
 exec 9>/run/serl-slurm-local.lock
 flock 9
 
@@ -54,7 +56,7 @@ chmod 0700 /etc/munge /var/log/munge /var/lib/munge
 chmod 0755 /run/munge
 chmod 0400 /etc/munge/munge.key
 if ! pgrep -x munged >/dev/null; then
-  runuser -u munge -- /usr/sbin/munged || fail "munged did not start"
+  runuser -u munge -- /usr/sbin/munged 9>&- || fail "munged did not start"
 fi
 for _ in $(seq 50); do munge -n >/dev/null 2>&1 && break; sleep 0.1; done
 munge -n | unmunge >/dev/null 2>&1 || fail "munge does not round-trip a credential"
@@ -104,12 +106,12 @@ fi
 # Debian's daemons read /etc/slurm/slurm.conf; cgroup.conf is not needed with proctrack/linuxproc.
 
 if ! pgrep -x slurmctld >/dev/null; then
-  slurmctld -c || fail "slurmctld did not start"
+  slurmctld -c 9>&- || fail "slurmctld did not start"
 fi
 for _ in $(seq 100); do scontrol ping 2>/dev/null | grep -q UP && break; sleep 0.2; done
 scontrol ping | grep -q UP || fail "slurmctld does not answer scontrol ping"
 if ! pgrep -x slurmd >/dev/null; then
-  slurmd || fail "slurmd did not start"
+  slurmd 9>&- || fail "slurmd did not start"
 fi
 for _ in $(seq 150); do
   state=$(sinfo -h -n "$host" -o %T 2>/dev/null | head -1)
