@@ -20,6 +20,7 @@
 //! no-op resets included) and the buffer exactly. A replay that ends on another observation or
 //! return than the checkpoint saw (another build of a game, a damaged record) is an error.
 use super::ez_greedy::Running;
+use super::prioritized_replay::Snapshot;
 use super::train_checkpoint::{self, RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::conv::ConvNet;
@@ -84,9 +85,6 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
         (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
     })
 }
-
-/// The replay's priorities as a checkpoint keeps them: each slot's p^α and the largest p.
-pub type Snapshot = (Vec<f64>, f64);
 
 const PRIORITIES: &str = "replay.priorities";
 

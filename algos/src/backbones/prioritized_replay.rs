@@ -59,6 +59,9 @@ impl PerConfig {
     }
 }
 
+/// Each slot's p^α and the largest p: what a checkpoint keeps ([`Priorities::snapshot`]).
+pub type Snapshot = (Vec<f64>, f64);
+
 /// The priorities p_i^α of a buffer's slots in a sum tree, and the largest p seen.
 #[derive(Clone, Debug)]
 pub struct Priorities {
@@ -132,7 +135,7 @@ impl Priorities {
 
     /// p^α of every slot (`cap` values, 0 where none is stored) and the largest p: what a
     /// checkpoint keeps.
-    pub fn snapshot(&self, cap: usize) -> (Vec<f64>, f64) {
+    pub fn snapshot(&self, cap: usize) -> Snapshot {
         (
             self.sum[self.leaves..self.leaves + cap].to_vec(),
             self.max_p,

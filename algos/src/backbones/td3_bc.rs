@@ -511,6 +511,12 @@ fn critic_step(nets: &mut [Learner; 3], b: &Batch, y: &[f32], lr: f64) -> f32 {
     loss
 }
 
+/// TD3+BC's λ = α / mean_s |Q_1(s, π(s))| over a minibatch's `q` (Fujimoto & Gu 2021; the
+/// mean floored at 1e-6).
+pub fn bc_lambda(alpha: f32, q: &[f32]) -> f32 {
+    alpha / (q.iter().map(|v| v.abs()).sum::<f32>() / q.len() as f32).max(1e-6)
+}
+
 /// The delayed actor step: −λ · mean Q_1(s, π(s)) + MSE(π(s), a) [+ w · Eq. 41's smoothing term on
 /// the first `smoothing_batch` states], λ = α / mean|Q_1| (no gradient). The actor runs once on
 /// the rows [s; s_i + δ_k], so the smoothing term's clean actions are π(s)'s own first rows.
@@ -557,7 +563,7 @@ fn actor_step(
         let sa = concat_rows(&b.s, &pi[..b.rows * ad], od, ad);
         q1.net.forward_tape(&sa, b.rows, &mut q1.tape);
         q = q1.tape.output().to_vec();
-        lambda = cfg.alpha / (q.iter().map(|v| v.abs()).sum::<f32>() / b.rows as f32).max(1e-6);
+        lambda = bc_lambda(cfg.alpha, &q);
         q_term = -lambda * (q.iter().sum::<f32>() / b.rows as f32);
         let dq = vec![-lambda / b.rows as f32; b.rows];
         let d_sa = q1

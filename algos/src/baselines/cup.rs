@@ -238,8 +238,8 @@ impl ActorTerm for Guide {
         let q: Vec<Vec<f32>> = gathered.iter().map(|a| critic(a)).collect();
         let (mut value, mut grad) = (0f32, vec![0f32; b * ad]);
         let lambda = match self.alpha {
-            // As TD3+BC computes its λ (td3_bc.rs), so λ_g equals λ bit for bit at the same α.
-            Some(alpha) => alpha / (q_pi.iter().map(|v| v.abs()).sum::<f32>() / b as f32).max(1e-6),
+            // TD3+BC's own λ, so λ_g equals λ bit for bit at the same α.
+            Some(alpha) => td3_bc::bc_lambda(alpha, q_pi),
             None => lambda,
         };
         let scale = lambda * self.beta / b as f32;
