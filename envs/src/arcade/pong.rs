@@ -311,6 +311,56 @@ mod tests {
         assert_eq!(r1, s1.1 as f64 - s1.0 as f64);
     }
 
+    /// Where the ball will cross the agent's column (walls reflect it), or the court's middle
+    /// while it flies away or waits for a serve.
+    fn intercept(s: &State) -> f64 {
+        if s.serve_in > 0 || s.vel[0] <= 0.0 {
+            return (TOP + BOTTOM) / 2.0;
+        }
+        let t = (AGENT_X - BALL_W - s.ball[0]) / s.vel[0];
+        let span = BOTTOM - BALL_H - TOP;
+        let y = (s.ball[1] + s.vel[1] * t - TOP).rem_euclid(2.0 * span);
+        TOP + if y > span { 2.0 * span - y } else { y } + BALL_H / 2.0
+    }
+
+    /// At the agent's decision rate (one action held for 4 frames, the ALE frame skip) the game
+    /// can be won 21–0: a paddle that moves to where the ball will cross its column wins every
+    /// point; one that follows the ball's current height wins too, but by less. This is the
+    /// ceiling the DQN π_0 is measured against (docs/games/README.md).
+    #[test]
+    fn at_frame_skip_4_predicting_wins_every_point_and_tracking_wins_by_less() {
+        let skip4 = |aim: fn(&State) -> f64| {
+            let (mut k, mut held) = (0usize, 0usize);
+            move |e: &Pong| {
+                if k % 4 == 0 {
+                    let centre = e.state.agent_y + PADDLE_H / 2.0;
+                    let y = aim(&e.state);
+                    held = if y < centre - 4.0 {
+                        2
+                    } else if y > centre + 4.0 {
+                        3
+                    } else {
+                        0
+                    };
+                }
+                k += 1;
+                held
+            }
+        };
+        let ball = |s: &State| s.ball[1] + BALL_H / 2.0;
+        for seed in 0..3 {
+            let (r, _, score) = play(seed, usize::MAX, &mut skip4(intercept));
+            assert_eq!((r, score), (21.0, (0, 21)), "seed {seed}");
+        }
+        let tracking: f64 = (0..3)
+            .map(|seed| play(seed, usize::MAX, &mut skip4(ball)).0)
+            .sum();
+        assert!(
+            (0.0..63.0).contains(&tracking),
+            "tracking wins, by less than predicting: {tracking} over 3 games"
+        );
+    }
+
     #[test]
     fn frames_have_the_ale_layout() {
         let kw = Kwargs::new();
