@@ -122,11 +122,12 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
     Ok(cfg)
 }
 
-/// `--dqn-preset small`: the best measured Pong learner (docs/games/README.md, "DQN π_0": −12.3
-/// greedy after 300k steps in 27 minutes): the network 16@4s2 → 16@3s2 → 128, one update per
-/// agent step from a full 10k buffer, 3-step returns, prioritized replay, ε decayed over the first
-/// 100k steps (the settings of Lapan's *Deep Reinforcement Learning Hands-On* Pong examples on a
-/// smaller network).
+/// `--dqn-preset small`: the best measured Pong learner (docs/games/README.md, "DQN π_0": −10.0
+/// and −10.5 greedy on seeds 1 and 2 after 300k steps in 25 minutes): the network 16@4s2 → 16@3s2
+/// → 128, one update per agent step from step 10k on, 3-step returns, prioritized replay, ε decayed
+/// over the first 100k steps (the settings of Lapan's *Deep Reinforcement Learning Hands-On* Pong
+/// examples on a smaller network), and a 50k buffer instead of Lapan's 10k (−12.3 and −16.7 with
+/// 10k on the same seeds).
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,
@@ -136,7 +137,7 @@ fn small_preset(cfg: &mut DqnConfig) {
     cfg.conv = vec![conv(16, 4), conv(16, 3)];
     cfg.hidden = vec![128];
     cfg.train_freq = 1;
-    cfg.buffer_size = 10_000;
+    cfg.buffer_size = 50_000;
     cfg.learning_starts = 10_000;
     cfg.n_step = 3;
     cfg.per = Some(PerConfig::default());
@@ -411,7 +412,7 @@ mod tests {
         let cfg = cfg_of(&small).unwrap();
         let run = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/docs/results/dqn/pong-small-tf1-per-300k/config.json"
+            "/docs/results/dqn/pong-small-buf50k-300k/config.json"
         ))
         .unwrap();
         let want: DqnConfig = serde_json::from_value(
@@ -419,14 +420,8 @@ mod tests {
         )
         .unwrap();
         assert_eq!(cfg.eps_fraction, 1.0 / 3.0);
-        assert_eq!(
-            DqnConfig {
-                eps_fraction: 0.33,
-                seed: 1,
-                ..cfg
-            },
-            want
-        );
+        assert_eq!(cfg.buffer_size, 50_000);
+        assert_eq!(DqnConfig { seed: 1, ..cfg }, want);
         let wide = cfg_of(&[&small[..], &["--dqn", "hidden=[256]"]].concat()).unwrap();
         assert_eq!(wide.hidden, vec![256]);
         let a = Cli::try_parse_from([
