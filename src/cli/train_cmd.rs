@@ -41,7 +41,7 @@ pub struct TrainArgs {
     pub stack: usize,
     /// DQN: `radial` takes RADIAL-DQN's observation and actions (one 84×84 frame, no stack; the
     /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack;
-    /// `small` the best measured Pong learner (a smaller network at one update per step, a 10k
+    /// `small` the best measured Pong learner (a smaller network at one update per step, a 50k
     /// buffer, 3-step returns, prioritized replay; docs/games/README.md).
     #[arg(long)]
     pub dqn_preset: Option<String>,

@@ -32,9 +32,8 @@ pub const DEFAULT_STACK: usize = 4;
 /// The frame side, frames stacked and actions kept (None: all) of `--dqn-preset`.
 fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
     match a.dqn_preset.as_deref() {
-        None => Ok((a.screen, a.stack, None)),
+        None | Some("small") => Ok((a.screen, a.stack, None)),
         Some("radial") => Ok((84, 1, radial_actions(id))),
-        Some("small") => Ok((a.screen, a.stack, None)),
         Some(p) => bail!("unknown --dqn-preset `{p}`; known: radial, small"),
     }
 }
