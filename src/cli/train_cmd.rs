@@ -39,6 +39,10 @@ pub struct TrainArgs {
     /// DQN: frames stacked into one observation.
     #[arg(long, default_value_t = super::train_dqn::DEFAULT_STACK)]
     pub stack: usize,
+    /// DQN: the rectangle of the 210 × 160 game frame kept before the resize, TOP,LEFT,HEIGHT,WIDTH
+    /// in pixels (e.g. Pong's court without the scores: 34,0,160,160); the whole frame if unset.
+    #[arg(long)]
+    pub crop: Option<String>,
     /// DQN: `radial` takes RADIAL-DQN's observation and actions (one 84×84 frame, no stack; the
     /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack;
     /// `small` the best measured Pong learner (a smaller network at one update per step, a 50k

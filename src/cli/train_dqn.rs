@@ -18,7 +18,7 @@ use serl_algos::backbones::prioritized_replay::PerConfig;
 use serl_algos::backbones::train_checkpoint::{self, TrainCheckpoint};
 use serl_algos::nn::conv::ConvSpec;
 use serl_envs::wrappers::{
-    AtariConfig, AtariPreprocessing, ClipReward, FrameStackObservation, RestrictActions,
+    AtariConfig, AtariPreprocessing, ClipReward, Crop, FrameStackObservation, RestrictActions,
 };
 use serl_envs::{Env, make_with, parse_kwargs};
 use std::io::Write;
@@ -29,13 +29,45 @@ use std::time::Instant;
 pub const DEFAULT_SCREEN: usize = 42;
 pub const DEFAULT_STACK: usize = 4;
 
-/// The frame side, frames stacked and actions kept (None: all) of `--dqn-preset`.
+/// The pipeline of `--dqn-preset` (`--screen`, `--stack` and `--crop` unless `radial`).
 fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
     match a.dqn_preset.as_deref() {
-        None | Some("small") => Ok((a.screen, a.stack, None)),
-        Some("radial") => Ok((84, 1, radial_actions(id))),
+        None | Some("small") => Ok(Pipeline {
+            screen: a.screen,
+            stack: a.stack,
+            actions: None,
+            crop: a.crop.as_deref().map(parse_crop).transpose()?,
+        }),
+        Some("radial") if a.crop.is_some() => {
+            bail!("--crop: the radial preset keeps the whole frame (its 168×168 crop is left out)")
+        }
+        Some("radial") => Ok(Pipeline {
+            screen: 84,
+            stack: 1,
+            actions: radial_actions(id),
+            crop: None,
+        }),
         Some(p) => bail!("unknown --dqn-preset `{p}`; known: radial, small"),
     }
+}
+
+/// `--crop TOP,LEFT,HEIGHT,WIDTH` (pixels of the game's 210 × 160 frame).
+fn parse_crop(s: &str) -> Result<Crop> {
+    let v: Vec<usize> = s
+        .split(',')
+        .map(|p| p.trim().parse())
+        .collect::<Result<_, _>>()
+        .ok()
+        .filter(|v: &Vec<usize>| v.len() == 4)
+        .with_context(|| {
+            format!("--crop `{s}`: give TOP,LEFT,HEIGHT,WIDTH in pixels, e.g. 34,0,160,160")
+        })?;
+    Ok(Crop {
+        top: v[0],
+        left: v[1],
+        height: v[2],
+        width: v[3],
+    })
 }
 
 /// RADIAL-DQN's restricted action sets (its public code): the first 4 of Pong's, the first 6 of
@@ -54,24 +86,68 @@ fn stack(env: &EnvArgs, pipe: Pipeline, clip: bool) -> Result<Box<dyn Env>> {
     stack_on(make_with(&env.env, &parse_kwargs(&env.set)?)?, pipe, clip)
 }
 
-/// The frame side, the frames stacked and the actions kept (None: all) of a DQN pipeline.
-pub type Pipeline = (usize, usize, Option<usize>);
+/// What a DQN policy sees of a game: frames cropped (None: whole), resized to `screen`²,
+/// `stack` of them stacked, the first `actions` actions kept (None: all).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pipeline {
+    pub screen: usize,
+    pub stack: usize,
+    pub actions: Option<usize>,
+    pub crop: Option<Crop>,
+}
+
+impl Pipeline {
+    /// `train`'s defaults: the whole frame at [`DEFAULT_SCREEN`]², [`DEFAULT_STACK`] deep.
+    pub const DEFAULT: Self = Self {
+        screen: DEFAULT_SCREEN,
+        stack: DEFAULT_STACK,
+        actions: None,
+        crop: None,
+    };
+
+    /// The keys config.json and the policy's meta record (`crop` only when there is one, so
+    /// the runs from before `--crop` keep their config).
+    fn record(&self, into: &mut serde_json::Value) {
+        into["screen"] = self.screen.into();
+        into["stack"] = self.stack.into();
+        into["kept_actions"] = serde_json::json!(self.actions);
+        if let Some(c) = self.crop {
+            into["crop"] = serde_json::json!(c);
+        }
+    }
+
+    /// The pipeline a policy's meta records ([`Self::record`]).
+    fn from_meta(meta: &serde_json::Value) -> Result<Self> {
+        let n = |k: &str| {
+            meta[k]
+                .as_u64()
+                .map(|n| n as usize)
+                .with_context(|| format!("the policy's meta has no {k}"))
+        };
+        Ok(Self {
+            screen: n("screen")?,
+            stack: n("stack")?,
+            actions: meta["kept_actions"].as_u64().map(|n| n as usize),
+            crop: match meta.get("crop") {
+                None | Some(serde_json::Value::Null) => None,
+                Some(c) => Some(serde_json::from_value(c.clone()).context("the policy's crop")?),
+            },
+        })
+    }
+}
 
 /// [`stack`] around an env already made (the raw game, or the game at an evolution stage).
-pub fn stack_on(
-    env: Box<dyn Env>,
-    (screen, frames, actions): Pipeline,
-    clip: bool,
-) -> Result<Box<dyn Env>> {
-    let env: Box<dyn Env> = match actions {
+pub fn stack_on(env: Box<dyn Env>, pipe: Pipeline, clip: bool) -> Result<Box<dyn Env>> {
+    let env: Box<dyn Env> = match pipe.actions {
         Some(n) => Box::new(RestrictActions::new(env, n)?),
         None => env,
     };
     let cfg = AtariConfig {
-        screen_size: screen,
+        screen_size: pipe.screen,
+        crop: pipe.crop,
         ..AtariConfig::default()
     };
-    let env = FrameStackObservation::new(AtariPreprocessing::new(env, cfg)?, frames)?;
+    let env = FrameStackObservation::new(AtariPreprocessing::new(env, cfg)?, pipe.stack)?;
     Ok(if clip {
         Box::new(ClipReward::new(env, -1.0, 1.0)?)
     } else {
@@ -184,8 +260,10 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let pipe = pipeline(a, id)?;
     let mut env = stack(&a.env, pipe, true)?;
     let cfg = config(a, id)?;
-    let config = serde_json::json!({"algo": a.algo, "env": env.id(), "env_kwargs": a.env.set,
-        "screen": pipe.0, "stack": pipe.1, "kept_actions": pipe.2, "dqn_preset": a.dqn_preset, "dqn": cfg});
+    let mut config = serde_json::json!({"algo": a.algo, "env": env.id(), "env_kwargs": a.env.set});
+    pipe.record(&mut config);
+    config["dqn_preset"] = serde_json::json!(a.dqn_preset);
+    config["dqn"] = serde_json::to_value(&cfg)?;
     let (ck, resumed_at) = checkpoint(a, &config)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     std::fs::write(
@@ -220,8 +298,8 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     io.context("writing metrics.csv")?;
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
-    let meta = serde_json::json!({"env": env.id(), "screen": pipe.0, "stack": pipe.1,
-        "kept_actions": pipe.2, "trained_as": a.algo});
+    let mut meta = serde_json::json!({"env": env.id(), "trained_as": a.algo});
+    pipe.record(&mut meta);
     policy.save(&a.out.join("policy"), meta)?;
     let mut clean = stack(&a.env, pipe, false)?;
     let returns = pixel_attack::evaluate(&policy, clean.as_mut(), a.eval_episodes, 1000, None)?;
@@ -289,7 +367,7 @@ pub fn eval_random(env: &EnvArgs, episodes: usize, seed: u64) -> Result<()> {
             probe.id()
         );
     }
-    let mut e = stack_on(probe, (DEFAULT_SCREEN, DEFAULT_STACK, None), false)?;
+    let mut e = stack_on(probe, Pipeline::DEFAULT, false)?;
     let returns = random_returns(e.as_mut(), episodes, seed)?;
     println!(
         "{}",
@@ -303,15 +381,7 @@ pub fn eval_random(env: &EnvArgs, episodes: usize, seed: u64) -> Result<()> {
 /// (from its meta); a policy trained on another game than `env` is refused.
 pub fn load_policy(dir: &Path, env: &str) -> Result<(DqnPolicy, Pipeline)> {
     let (policy, meta) = DqnPolicy::load(dir)?;
-    let pipe = (
-        meta["screen"]
-            .as_u64()
-            .context("the policy's meta has no screen")? as usize,
-        meta["stack"]
-            .as_u64()
-            .context("the policy's meta has no stack")? as usize,
-        meta["kept_actions"].as_u64().map(|n| n as usize),
-    );
+    let pipe = Pipeline::from_meta(&meta)?;
     let id = serl_envs::spec(env)?.id;
     let trained_on = meta["env"].as_str().unwrap_or("");
     if !trained_on.is_empty() && trained_on != id {
@@ -441,5 +511,53 @@ mod tests {
             format!("{bad:#}").contains("known: radial, small"),
             "{bad:#}"
         );
+    }
+
+    fn pipe_of(args: &[&str]) -> Result<Pipeline> {
+        let a =
+            Cli::try_parse_from([&["train", "--algo", "dqn", "--out", "x"], args].concat())?.train;
+        pipeline(&a, serl_envs::spec(&a.env.env)?.id)
+    }
+
+    /// `--crop` reaches the wrapper and the policy's meta and back; a malformed crop, one that
+    /// leaves the frame, and a crop with the radial preset are refused before any training.
+    #[test]
+    fn a_crop_is_part_of_the_pipeline_and_its_record() {
+        let pipe = pipe_of(&["--env", "pong", "--crop", "34,0,160,160"]).unwrap();
+        let court = Crop {
+            top: 34,
+            left: 0,
+            height: 160,
+            width: 160,
+        };
+        assert_eq!(pipe.crop, Some(court));
+        let mut meta = serde_json::json!({});
+        pipe.record(&mut meta);
+        assert_eq!(Pipeline::from_meta(&meta).unwrap(), pipe);
+        let mut plain = serde_json::json!({});
+        Pipeline::DEFAULT.record(&mut plain);
+        assert!(plain.get("crop").is_none(), "{plain}");
+        assert_eq!(Pipeline::from_meta(&plain).unwrap(), Pipeline::DEFAULT);
+        let env = stack_on(make_with("pong", &Default::default()).unwrap(), pipe, false).unwrap();
+        assert_eq!(
+            env.observation_space().as_box().unwrap().shape,
+            vec![42, 42, 4]
+        );
+        for bad in ["34,0,160", "a,0,1,1", "34,0,-1,160"] {
+            let e = pipe_of(&["--env", "pong", "--crop", bad]).unwrap_err();
+            assert!(format!("{e:#}").contains("TOP,LEFT,HEIGHT,WIDTH"), "{e:#}");
+        }
+        let off = pipe_of(&["--env", "pong", "--crop", "34,0,177,160"]).unwrap();
+        let e = stack_on(make_with("pong", &Default::default()).unwrap(), off, false).err();
+        assert!(format!("{:#}", e.unwrap()).contains("crop"));
+        let radial = [
+            "--env",
+            "pong",
+            "--dqn-preset",
+            "radial",
+            "--crop",
+            "34,0,160,160",
+        ];
+        assert!(pipe_of(&radial).is_err());
     }
 }

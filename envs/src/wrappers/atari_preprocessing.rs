@@ -10,7 +10,10 @@
 //! - grey-scale (ITU-R 601 luma, (299 R + 587 G + 114 B) / 1000 rounded — the ALE reads grey from
 //!   its palette instead) and a resize to `screen_size`² by area averaging (cv2's `INTER_AREA`
 //!   formula: every output pixel the coverage-weighted mean of the input pixels under it);
-//! - `terminal_on_life_loss`: the episode ends when the info's `lives` drops.
+//! - `terminal_on_life_loss`: the episode ends when the info's `lives` drops;
+//! - `crop` (not a Gymnasium option; None by default): a rectangle of the frame kept before the
+//!   resize, as the Pong pipelines of Lapan's *Deep Reinforcement Learning Hands-On* (rows 18–102 of
+//!   an 84 × 110 frame: the court without the scores) and RADIAL-DQN's public code (168 × 168) do.
 use crate::core::{Action, Env, Image, Info, Obs, Step};
 use crate::error::{EnvError, Result};
 use crate::spaces::{BoxSpace, DType, Space};
@@ -25,6 +28,35 @@ pub struct AtariConfig {
     pub screen_size: usize,
     pub grayscale: bool,
     pub terminal_on_life_loss: bool,
+    /// The part of the frame kept before the resize (None: the whole frame).
+    pub crop: Option<Crop>,
+}
+
+/// A rectangle of a frame: rows `top..top + height`, columns `left..left + width`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Crop {
+    pub top: usize,
+    pub left: usize,
+    pub height: usize,
+    pub width: usize,
+}
+
+impl Crop {
+    /// `img`'s pixels inside the rectangle (which [`AtariPreprocessing::new`] checked fits).
+    pub fn apply(&self, img: &Image) -> Image {
+        let c = img.channels;
+        let mut data = Vec::with_capacity(self.height * self.width * c);
+        for r in self.top..self.top + self.height {
+            let start = (r * img.width + self.left) * c;
+            data.extend_from_slice(&img.data[start..start + self.width * c]);
+        }
+        Image {
+            height: self.height,
+            width: self.width,
+            channels: c,
+            data,
+        }
+    }
 }
 
 impl Default for AtariConfig {
@@ -35,6 +67,7 @@ impl Default for AtariConfig {
             screen_size: 84,
             grayscale: true,
             terminal_on_life_loss: false,
+            crop: None,
         }
     }
 }
@@ -71,8 +104,24 @@ impl<E: Env> AtariPreprocessing<E> {
                 "AtariPreprocessing: frame_skip and screen_size must be ≥ 1, got {cfg:?}"
             )));
         }
+        let (h, w) = (b.shape[0], b.shape[1]);
+        let frame = match cfg.crop {
+            Some(k)
+                if k.height == 0
+                    || k.width == 0
+                    || k.top + k.height > h
+                    || k.left + k.width > w =>
+            {
+                return Err(EnvError::Invalid(format!(
+                    "AtariPreprocessing: the crop {k:?} is empty or leaves {}'s {h} × {w} frame",
+                    env.id()
+                )));
+            }
+            Some(k) => (k.height, k.width),
+            None => (h, w),
+        };
         let c = if cfg.grayscale { 1 } else { b.shape[2] };
-        let resize = AreaResize::new((b.shape[0], b.shape[1]), (cfg.screen_size, cfg.screen_size));
+        let resize = AreaResize::new(frame, (cfg.screen_size, cfg.screen_size));
         let space = Space::Box(BoxSpace::uniform(
             0.0,
             255.0,
@@ -94,6 +143,14 @@ impl<E: Env> AtariPreprocessing<E> {
         let img = obs.as_image().ok_or_else(|| {
             EnvError::Invalid("AtariPreprocessing: a frame is not an image".into())
         })?;
+        let cropped;
+        let img = match &self.cfg.crop {
+            Some(k) => {
+                cropped = k.apply(img);
+                &cropped
+            }
+            None => img,
+        };
         Ok(if self.cfg.grayscale {
             grey(img)
         } else {
@@ -326,5 +383,48 @@ mod tests {
         assert_eq!(a, b, "a seed repeats the no-op start");
         let bad = AtariPreprocessing::new(crate::make("hopper").unwrap(), AtariConfig::default());
         assert!(bad.is_err());
+    }
+
+    #[test]
+    fn a_crop_keeps_its_rectangle_before_the_resize_and_must_fit_the_frame() {
+        // Pong's court (rows 34–193, all 160 columns) without the scores, at 42 × 42.
+        let court = Crop {
+            top: 34,
+            left: 0,
+            height: 160,
+            width: 160,
+        };
+        let cfg = AtariConfig {
+            noop_max: 0,
+            frame_skip: 1,
+            screen_size: 42,
+            crop: Some(court),
+            ..AtariConfig::default()
+        };
+        let mut env = AtariPreprocessing::new(crate::make("pong").unwrap(), cfg.clone()).unwrap();
+        let mut raw = crate::make("pong").unwrap();
+        let (obs, _) = env.reset(Some(3)).unwrap();
+        let (frame, _) = raw.reset(Some(3)).unwrap();
+        let frame = frame.as_image().unwrap();
+        let want = resize_area(&grey(&court.apply(frame)), 42, 42);
+        assert_eq!(obs.as_image().unwrap(), &want);
+        // The crop is the rows asked for: row 0 of the crop is row 34 of the frame.
+        let k = court.apply(frame);
+        assert_eq!(k.data[..160 * 3], frame.data[34 * 160 * 3..35 * 160 * 3]);
+        for bad in [
+            Crop {
+                height: 177,
+                ..court
+            },
+            Crop { left: 1, ..court },
+            Crop { width: 0, ..court },
+        ] {
+            let cfg = AtariConfig {
+                crop: Some(bad),
+                ..cfg.clone()
+            };
+            let err = AtariPreprocessing::new(crate::make("pong").unwrap(), cfg).err();
+            assert!(err.unwrap().to_string().contains("crop"), "{bad:?}");
+        }
     }
 }

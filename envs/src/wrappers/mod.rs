@@ -22,7 +22,7 @@ pub mod transform_action;
 pub mod transform_observation;
 pub mod transform_reward;
 
-pub use atari_preprocessing::{AtariConfig, AtariPreprocessing};
+pub use atari_preprocessing::{AtariConfig, AtariPreprocessing, Crop};
 pub use common::{EpisodeStats, RecordEpisodeStatistics, TimeLimit};
 pub use frame_stack::FrameStackObservation;
 pub use stateful_action::StickyAction;
