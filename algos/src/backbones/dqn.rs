@@ -94,6 +94,10 @@ pub struct DqnConfig {
     pub radial: Option<RadialConfig>,
     /// Prioritized replay ([`super::prioritized_replay`]; None: uniform draws).
     pub per: Option<PerConfig>,
+    /// Threads of an update: the minibatch is cut into this many shards, each passed forward
+    /// and back on its own thread, their gradients added in shard order. The numbers depend on
+    /// it (the sums' order), not on the threads' timing; 1 is the one-thread update.
+    pub update_threads: usize,
     pub seed: u64,
 }
 
@@ -130,6 +134,7 @@ impl Default for DqnConfig {
             n_step: 1,
             radial: None,
             per: None,
+            update_threads: 1,
             seed: 0,
         }
     }
@@ -326,6 +331,7 @@ fn scale_rows_into<'a>(rows: impl Iterator<Item = &'a [u8]>, out: &mut Vec<f32>)
 type Batch = (Vec<usize>, Vec<f32>);
 
 /// The replay buffer: observation t at slot t mod capacity, with its action, reward and end.
+#[derive(Clone)]
 struct Replay {
     dim: usize,
     cap: usize,
@@ -474,6 +480,12 @@ impl DqnConfig {
                     .into(),
             ));
         }
+        if self.update_threads == 0 || self.update_threads > self.batch_size {
+            return Err(AlgoError::Invalid(format!(
+                "DQN: update_threads must be in 1..=batch_size ({}), got {}",
+                self.batch_size, self.update_threads
+            )));
+        }
         ez_greedy::check_mu(self.ez_mu)?;
         if let Some(p) = &self.per {
             p.check().map_err(AlgoError::Invalid)?;
@@ -501,16 +513,178 @@ struct Learner {
     target: ConvNet,
     grads: ConvNet,
     adam: Adam,
-    tape: ConvTape,
-    /// The next observations' passes (target and online), buffers reused.
-    tape_next: ConvTape,
+    /// The minibatch's shards (`update_threads` of them; shard 0 on the calling thread).
+    shards: Vec<Shard>,
     /// Acting's pass (one observation).
     tape_act: ConvTape,
     /// RADIAL's IBP pass (its buffers reused from update to update).
     ibp: IbpTape,
-    /// The minibatch's observations and next observations as network input (reused).
+}
+
+impl Learner {
+    fn new(q: ConvNet, threads: usize) -> Self {
+        Self {
+            target: q.clone(),
+            grads: q.zeros_like(),
+            adam: Adam::for_params(q.params()),
+            shards: (0..threads.max(1))
+                .map(|k| Shard {
+                    grads: (k > 0).then(|| q.zeros_like()),
+                    ..Shard::default()
+                })
+                .collect(),
+            tape_act: ConvTape::default(),
+            ibp: IbpTape::default(),
+            q,
+        }
+    }
+}
+
+/// A share of a minibatch's rows with its passes' buffers (reused from update to update).
+#[derive(Default)]
+struct Shard {
+    /// The online pass on s.
+    tape: ConvTape,
+    /// The next observations' passes (target and online).
+    tape_next: ConvTape,
+    /// Its gradient (None for shard 0, which adds into the learner's).
+    grads: Option<ConvNet>,
+    /// Its rows' observations and next observations as network input.
     s: Vec<f32>,
     s2: Vec<f32>,
+}
+
+/// A minibatch as sampled: rows, importance weights, n-step windows (return, discount, next).
+struct Minibatch {
+    idx: Vec<usize>,
+    weights: Vec<f32>,
+    windows: Vec<(f32, f32, usize)>,
+}
+
+/// A shard's result: Σ w·Huber over its rows, their TD errors and Q rows.
+type ShardOut = (f32, Vec<f32>, Vec<f32>);
+
+/// The TD part of an update on the minibatch rows `rows`: the target and online passes, the
+/// weighted Huber losses, and their gradient (×`kappa`, over the whole batch's `bs` rows) added
+/// into `grads`.
+#[allow(clippy::too_many_arguments)]
+fn shard_td(
+    sh: &mut Shard,
+    grads: &mut ConvNet,
+    (q_net, target): (&ConvNet, &ConvNet),
+    rb: &Replay,
+    mb: &Minibatch,
+    rows: std::ops::Range<usize>,
+    cfg: &DqnConfig,
+    (a, kappa, bs): (usize, f32, usize),
+) -> ShardOut {
+    let n = rows.len();
+    let idx = &mb.idx[rows.clone()];
+    let dim = rb.dim;
+    scale_rows_into(
+        idx.iter().map(|&i| &rb.obs[i * dim..(i + 1) * dim]),
+        &mut sh.s,
+    );
+    scale_rows_into(
+        mb.windows[rows.clone()].iter().map(|w| rb.next_obs(w.2)),
+        &mut sh.s2,
+    );
+    target.forward_tape(&sh.s2, n, &mut sh.tape_next);
+    let q2t = combine(sh.tape_next.output(), a, cfg.dueling);
+    let q2o = if cfg.double {
+        q_net.forward_tape(&sh.s2, n, &mut sh.tape_next);
+        combine(sh.tape_next.output(), a, cfg.dueling)
+    } else {
+        q2t.clone()
+    };
+    q_net.forward_tape(&sh.s, n, &mut sh.tape);
+    let q = combine(sh.tape.output(), a, cfg.dueling);
+    let (mut dq, mut loss, mut tds) = (vec![0f32; n * a], 0f32, Vec::with_capacity(n));
+    for (k, (&i, r)) in idx.iter().zip(rows).enumerate() {
+        let next = argmax(&q2o[k * a..(k + 1) * a]);
+        let (ret, disc, _) = mb.windows[r];
+        let y = ret + disc * q2t[k * a + next];
+        let d = q[k * a + rb.actions[i]] - y;
+        let huber = if d.abs() <= 1.0 {
+            0.5 * d * d
+        } else {
+            d.abs() - 0.5
+        };
+        loss += mb.weights[r] * huber;
+        dq[k * a + rb.actions[i]] = kappa * mb.weights[r] * d.clamp(-1.0, 1.0) / bs as f32;
+        tds.push(d);
+    }
+    let dout = uncombine(&dq, a, cfg.dueling);
+    q_net.backward(&sh.tape, &dout, Some(grads), false);
+    (loss, tds, q)
+}
+
+/// [`shard_td`] on every shard of the learner, shard k > 0 on a thread of its own (with
+/// subnormals flushed, as on the calling thread); their gradients are added into the learner's in
+/// shard order, so the numbers depend on the shard count, never on the threads' timing.
+fn sharded_td(
+    l: &mut Learner,
+    rb: &Replay,
+    mb: &Minibatch,
+    cfg: &DqnConfig,
+    ak: (usize, f32),
+) -> Vec<ShardOut> {
+    let bs = mb.idx.len();
+    let (a, kappa) = ak;
+    let n = l.shards.len().min(bs);
+    let chunk = bs.div_ceil(n);
+    let Learner {
+        q,
+        target,
+        grads,
+        shards,
+        ..
+    } = l;
+    let nets = (&*q, &*target);
+    let (first, rest) = shards.split_at_mut(1);
+    let outs = std::thread::scope(|scope| {
+        let spawned: Vec<_> = rest
+            .iter_mut()
+            .enumerate()
+            .take(n - 1)
+            .map(|(k, sh)| {
+                let rows = (k + 1) * chunk..((k + 2) * chunk).min(bs);
+                scope.spawn(move || {
+                    let _ftz = dense::FlushSubnormals::new();
+                    let mut g = sh.grads.take().expect("a shard's gradient");
+                    let out = shard_td(sh, &mut g, nets, rb, mb, rows, cfg, (a, kappa, bs));
+                    sh.grads = Some(g);
+                    out
+                })
+            })
+            .collect();
+        let mut outs = vec![shard_td(
+            &mut first[0],
+            grads,
+            nets,
+            rb,
+            mb,
+            0..chunk.min(bs),
+            cfg,
+            (a, kappa, bs),
+        )];
+        outs.extend(
+            spawned
+                .into_iter()
+                .map(|h| h.join().expect("a shard's thread")),
+        );
+        outs
+    });
+    for sh in rest.iter_mut().take(n - 1) {
+        let g = sh.grads.as_mut().expect("a shard's gradient");
+        for (dst, src) in grads.params_mut().zip(g.params_mut()) {
+            dst.iter_mut().zip(src.iter_mut()).for_each(|(d, s)| {
+                *d += *s;
+                *s = 0.0;
+            });
+        }
+    }
+    outs
 }
 
 /// One minibatch update at radius `eps` (RADIAL's term when > 0); returns the loss.
@@ -522,7 +696,7 @@ fn update(
     (eps, beta): (f32, f64),
     rng: &mut ChaCha12Rng,
 ) -> f32 {
-    let (bs, dim) = (cfg.batch_size, rb.dim);
+    let bs = cfg.batch_size;
     let (idx, weights) = rb.sample_batch(bs, cfg.n_step, beta, rng);
     let windows: Vec<(f32, f32, usize)> = idx
         .iter()
@@ -531,45 +705,35 @@ fn update(
                 .expect("a sampled window")
         })
         .collect();
-    let (mut s, mut s2) = (std::mem::take(&mut l.s), std::mem::take(&mut l.s2));
-    scale_rows_into(idx.iter().map(|&i| &rb.obs[i * dim..(i + 1) * dim]), &mut s);
-    scale_rows_into(windows.iter().map(|w| rb.next_obs(w.2)), &mut s2);
-    l.target.forward_tape(&s2, bs, &mut l.tape_next);
-    let q2t = combine(l.tape_next.output(), a, cfg.dueling);
-    let q2o = if cfg.double {
-        l.q.forward_tape(&s2, bs, &mut l.tape_next);
-        combine(l.tape_next.output(), a, cfg.dueling)
-    } else {
-        q2t.clone()
+    let mb = Minibatch {
+        idx,
+        weights,
+        windows,
     };
-    l.q.forward_tape(&s, bs, &mut l.tape);
-    let q = combine(l.tape.output(), a, cfg.dueling);
     let kappa = match (&cfg.radial, eps > 0.0) {
         (Some(r), true) => r.kappa,
         _ => 1.0,
     };
-    let (mut dq, mut loss) = (vec![0f32; bs * a], 0f32);
-    for (k, &i) in idx.iter().enumerate() {
-        let next = argmax(&q2o[k * a..(k + 1) * a]);
-        let (ret, disc, _) = windows[k];
-        let y = ret + disc * q2t[k * a + next];
-        let d = q[k * a + rb.actions[i]] - y;
-        let huber = if d.abs() <= 1.0 {
-            0.5 * d * d
-        } else {
-            d.abs() - 0.5
-        };
-        loss += weights[k] * huber;
-        dq[k * a + rb.actions[i]] = kappa * weights[k] * d.clamp(-1.0, 1.0) / bs as f32;
-        if let Some(p) = &mut rb.prio {
-            p.update(i, d);
-        }
+    let outs = sharded_td(l, rb, &mb, cfg, (a, kappa));
+    let mut loss = 0f32;
+    let mut q = Vec::with_capacity(bs * a);
+    let tds = outs.into_iter().flat_map(|(sum, tds, qs)| {
+        loss += sum;
+        q.extend(qs);
+        tds
+    });
+    let tds: Vec<f32> = tds.collect();
+    if let Some(p) = &mut rb.prio {
+        mb.idx.iter().zip(&tds).for_each(|(&i, &d)| p.update(i, d));
     }
     let mut loss = kappa * loss / bs as f32;
-    let dout = uncombine(&dq, a, cfg.dueling);
-    l.q.backward(&l.tape, &dout, Some(&mut l.grads), false);
     if kappa < 1.0 {
-        let actions: Vec<usize> = idx.iter().map(|&i| rb.actions[i]).collect();
+        let s: Vec<f32> = l
+            .shards
+            .iter()
+            .flat_map(|sh| sh.s.iter().copied())
+            .collect();
+        let actions: Vec<usize> = mb.idx.iter().map(|&i| rb.actions[i]).collect();
         loss += radial_term(l, &s, &q, &actions, (a, cfg.dueling), eps, 1.0 - kappa);
     }
     l.adam
@@ -577,7 +741,6 @@ fn update(
     l.grads
         .params_mut()
         .for_each(|g| g.iter_mut().for_each(|v| *v = 0.0));
-    (l.s, l.s2) = (s, s2);
     loss
 }
 
@@ -736,18 +899,7 @@ fn train_loop(
     let mut rng = ChaCha12Rng::seed_from_u64(cfg.seed);
     let outputs = if cfg.dueling { a + 1 } else { a };
     let q = ConvNet::new(shape, &cfg.conv, &cfg.hidden, outputs, rng.random())?;
-    let mut l = Learner {
-        target: q.clone(),
-        grads: q.zeros_like(),
-        adam: Adam::for_params(q.params()),
-        tape: ConvTape::default(),
-        tape_next: ConvTape::default(),
-        tape_act: ConvTape::default(),
-        ibp: IbpTape::default(),
-        s: Vec::new(),
-        s2: Vec::new(),
-        q,
-    };
+    let mut l = Learner::new(q, cfg.update_threads);
     let mut rb = Replay::new(dim, cfg.buffer_size, cfg.per.as_ref());
     let mut ep = Episode {
         obs: env.reset(Some(cfg.seed))?.0,
@@ -899,6 +1051,97 @@ mod tests {
         fn id(&self) -> &str {
             "Lights"
         }
+    }
+
+    /// A minibatch cut into 2 or 3 shards on their own threads gives the one-thread gradient up
+    /// to the rounding of its sums and the same TD errors in the batch's order (the priorities'
+    /// update), and repeats bit for bit.
+    #[test]
+    fn sharded_updates_match_the_one_thread_update() {
+        let spec = [ConvSpec {
+            channels: 4,
+            kernel: 3,
+            stride: 1,
+        }];
+        let q = ConvNet::new((6, 6, 2), &spec, &[8], 4, 7).unwrap();
+        let mut rng = ChaCha12Rng::seed_from_u64(3);
+        let mut rb = Replay::new(72, 200, Some(&PerConfig::default()));
+        for t in 0..150 {
+            let obs: Vec<u8> = (0..72).map(|_| rng.random()).collect();
+            let end = t % 37 == 36;
+            rb.push(
+                &obs,
+                rng.random_range(0..3),
+                rng.random_range(-1.0..1.0),
+                end,
+                end.then(|| obs.clone()),
+            );
+        }
+        let cfg = DqnConfig {
+            n_step: 2,
+            per: Some(PerConfig::default()),
+            ..DqnConfig::default()
+        };
+        let mut draw = ChaCha12Rng::seed_from_u64(11);
+        let (idx, weights) = rb.sample_batch(32, 2, 0.4, &mut draw);
+        let windows = idx
+            .iter()
+            .map(|&i| rb.window(i, 2, 0.99).unwrap())
+            .collect();
+        let mb = Minibatch {
+            idx,
+            weights,
+            windows,
+        };
+        // The gradient and the TD errors of the minibatch, on `threads` shards.
+        let grad = |threads: usize| {
+            let mut l = Learner::new(q.clone(), threads);
+            l.target = ConvNet::new((6, 6, 2), &spec, &[8], 4, 8).unwrap();
+            let outs = sharded_td(&mut l, &rb, &mb, &cfg, (3, 1.0));
+            let tds: Vec<f32> = outs.into_iter().flat_map(|o| o.1).collect();
+            (
+                l.grads.params().flatten().copied().collect::<Vec<f32>>(),
+                tds,
+            )
+        };
+        let (one, tds1) = grad(1);
+        let scale = one.iter().fold(0f32, |m, g| m.max(g.abs()));
+        assert!(scale > 1e-3, "a gradient to compare: {scale}");
+        for threads in [2, 3] {
+            let (g, tds) = grad(threads);
+            assert_eq!(
+                tds, tds1,
+                "{threads} shards: the same TD errors in the batch's order"
+            );
+            let worst = g
+                .iter()
+                .zip(&one)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
+            assert!(
+                worst <= 1e-5 * scale,
+                "{threads} shards: {worst} of {scale}"
+            );
+            assert_eq!(grad(threads).0, g, "{threads} shards repeat");
+        }
+        let (mut l, mut rb2) = (Learner::new(q.clone(), 2), rb.clone());
+        update(
+            &mut l,
+            &mut rb2,
+            &cfg,
+            3,
+            (0.0, 0.4),
+            &mut ChaCha12Rng::seed_from_u64(1),
+        );
+        assert!(
+            l.grads.params().flatten().all(|g| *g == 0.0),
+            "an update leaves no gradient"
+        );
+        let bad = DqnConfig {
+            update_threads: 33,
+            ..cfg
+        };
+        assert!(bad.validate().is_err());
     }
 
     /// A small MLP DQN for the bandit, `steps` long.
