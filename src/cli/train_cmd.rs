@@ -45,8 +45,9 @@ pub struct TrainArgs {
     pub crop: Option<String>,
     /// DQN: `radial` takes RADIAL-DQN's observation and actions (one 84×84 frame, no stack; the
     /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack;
-    /// `small` the best measured Pong learner (a smaller network at one update per step, a 50k
-    /// buffer, 3-step returns, prioritized replay; docs/games/README.md).
+    /// `small` the best measured Pong learner (a smaller network at one update per step on two
+    /// threads, a 50k buffer, 3-step returns, prioritized replay, on Pong the court alone:
+    /// --crop 34,0,160,160; docs/games/README.md).
     #[arg(long)]
     pub dqn_preset: Option<String>,
     /// DQN: a setting of DqnConfig, e.g. --dqn n_step=3 --dqn learning_rate=2.5e-4

@@ -1,7 +1,7 @@
 //! `serl-bench train --algo dqn|radial-dqn --env pong`: DQN (RADIAL-DQN's robust loss with
 //! `radial-dqn`) ([`serl_algos::backbones::dqn`]) on an arcade game
 //! behind the ALE stack spelled out here — `AtariPreprocessing` (no-op reset, frame skip 4 with
-//! max-pooling, grey, resize to `--screen`²), `FrameStackObservation` (`--stack` frames), rewards
+//! max-pooling, grey, the `--crop` rectangle, resize to `--screen`²), `FrameStackObservation` (`--stack` frames), rewards
 //! clipped to ±1 for learning; `--dqn-preset radial` is RADIAL-DQN's pipeline (one 84×84 frame,
 //! restricted actions; its 168×168 crop is left out) — with a progress bar, `metrics.csv` (a row per episode and per
 //! 1,000 steps), the Q-network in `policy/` and `summary.json` with the greedy policy's unclipped
@@ -36,7 +36,13 @@ fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
             screen: a.screen,
             stack: a.stack,
             actions: None,
-            crop: a.crop.as_deref().map(parse_crop).transpose()?,
+            crop: match a.crop.as_deref() {
+                Some(c) => Some(parse_crop(c)?),
+                None if a.dqn_preset.as_deref() == Some("small") && id == "PongNative-v0" => {
+                    Some(PONG_COURT)
+                }
+                None => None,
+            },
         }),
         Some("radial") if a.crop.is_some() => {
             bail!("--crop: the radial preset keeps the whole frame (its 168×168 crop is left out)")
@@ -50,6 +56,16 @@ fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
         Some(p) => bail!("unknown --dqn-preset `{p}`; known: radial, small"),
     }
 }
+
+/// Pong's court between its walls, all columns (rows 34–193): `--dqn-preset small` crops Pong's
+/// frames to it, cutting the scores and walls before the resize (docs/games/README.md: greedy −4.6
+/// and −4.0 against −10.0 and −10.5 on the whole frame, seeds 1 and 2, 300k steps).
+pub const PONG_COURT: Crop = Crop {
+    top: 34,
+    left: 0,
+    height: 160,
+    width: 160,
+};
 
 /// `--crop TOP,LEFT,HEIGHT,WIDTH` (pixels of the game's 210 × 160 frame).
 fn parse_crop(s: &str) -> Result<Crop> {
@@ -202,7 +218,9 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// → 128, one update per agent step from step 10k on, 3-step returns, prioritized replay, ε decayed
 /// over the first 100k steps (the settings of Lapan's *Deep Reinforcement Learning Hands-On* Pong
 /// examples on a smaller network), and a 50k buffer instead of Lapan's 10k (−12.3 and −16.7 with
-/// 10k on the same seeds).
+/// 10k on the same seeds). Its update runs on two shards (`update_threads = 2`, this machine's two
+/// cores: 1.55× the agent steps/s, docs/performance.md); on Pong it also crops the frames to
+/// [`PONG_COURT`].
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,
@@ -216,6 +234,7 @@ fn small_preset(cfg: &mut DqnConfig) {
     cfg.learning_starts = 10_000;
     cfg.n_step = 3;
     cfg.per = Some(PerConfig::default());
+    cfg.update_threads = 2;
     cfg.eps_fraction = (100_000.0 / cfg.total_steps.max(1) as f64).min(1.0);
 }
 
@@ -466,8 +485,9 @@ mod tests {
     }
 
     /// `--dqn-preset small` is the small-network Pong learner of docs/games/README.md (its
-    /// settings as the committed run's config.json has them, ε over 100k steps); `--dqn` still
-    /// overrides it; an unknown preset names the known ones.
+    /// settings and court crop as the committed run's config.json has them, ε over 100k steps);
+    /// `--dqn` and `--crop` still override it, and it crops no other game; an unknown preset
+    /// names the known ones.
     #[test]
     fn the_small_preset_is_the_committed_pong_run() {
         let small = [
@@ -476,21 +496,27 @@ mod tests {
             "--dqn-preset",
             "small",
             "--steps",
-            "300000",
+            "600000",
         ];
         let cfg = cfg_of(&small).unwrap();
         let run = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/docs/results/dqn/pong-small-buf50k-300k/config.json"
+            "/docs/results/dqn/pong-small-court-2t-s1-600k/config.json"
         ))
         .unwrap();
-        let want: DqnConfig = serde_json::from_value(
-            serde_json::from_str::<serde_json::Value>(&run).unwrap()["dqn"].clone(),
-        )
-        .unwrap();
-        assert_eq!(cfg.eps_fraction, 1.0 / 3.0);
-        assert_eq!(cfg.buffer_size, 50_000);
+        let run: serde_json::Value = serde_json::from_str(&run).unwrap();
+        let want: DqnConfig = serde_json::from_value(run["dqn"].clone()).unwrap();
+        assert_eq!(cfg.eps_fraction, 1.0 / 6.0);
+        assert_eq!((cfg.buffer_size, cfg.update_threads), (50_000, 2));
         assert_eq!(DqnConfig { seed: 1, ..cfg }, want);
+        let pipe = pipe_of(&small).unwrap();
+        assert_eq!(pipe.crop, Some(PONG_COURT));
+        assert_eq!(Pipeline::from_meta(&run).unwrap(), pipe);
+        let whole = pipe_of(&[&small[..], &["--crop", "0,0,210,160"]].concat()).unwrap();
+        assert_eq!(whole.crop.map(|c| c.height), Some(210));
+        let freeway = pipe_of(&["--env", "freeway", "--dqn-preset", "small"]).unwrap();
+        assert_eq!(freeway.crop, None);
+        assert_eq!(pipe_of(&["--env", "pong"]).unwrap(), Pipeline::DEFAULT);
         let wide = cfg_of(&[&small[..], &["--dqn", "hidden=[256]"]].concat()).unwrap();
         assert_eq!(wide.hidden, vec![256]);
         let a = Cli::try_parse_from([

@@ -16,7 +16,9 @@
 //!   Q = V + A − mean(A);
 //! - `per`: prioritized replay (Schaul et al. 2016, [`super::prioritized_replay`]): minibatches
 //!   drawn in proportion to |δ|^α, each loss weighted by its importance weight. RADIAL's robust
-//!   term stays unweighted.
+//!   term stays unweighted;
+//! - `update_threads`: the minibatch cut into that many shards, each passed forward and back on a
+//!   thread of its own, the gradients summed in shard order (deterministic for a shard count).
 //!
 //! The network ([`crate::nn::conv::ConvNet`]) is `conv` convolutions (ReLU, valid padding) then
 //! fully connected `hidden` layers; `conv = []` makes it an MLP on the flattened frame.
