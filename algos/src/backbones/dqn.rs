@@ -633,8 +633,9 @@ fn sharded_td(
 ) -> Vec<ShardOut> {
     let bs = mb.idx.len();
     let (a, kappa) = ak;
-    let n = l.shards.len().min(bs);
-    let chunk = bs.div_ceil(n);
+    // Shards of `chunk` rows, the last one shorter: 5 rows on 4 threads are 2 + 2 + 1.
+    let chunk = bs.div_ceil(l.shards.len().min(bs));
+    let n = bs.div_ceil(chunk);
     let Learner {
         q,
         target,
@@ -1126,6 +1127,18 @@ mod tests {
             );
             assert_eq!(grad(threads).0, g, "{threads} shards repeat");
         }
+        let five = Minibatch {
+            idx: mb.idx[..5].to_vec(),
+            weights: mb.weights[..5].to_vec(),
+            windows: mb.windows[..5].to_vec(),
+        };
+        let mut l = Learner::new(q.clone(), 4);
+        l.target = ConvNet::new((6, 6, 2), &spec, &[8], 4, 8).unwrap();
+        let tds: Vec<f32> = sharded_td(&mut l, &rb, &five, &cfg, (3, 1.0))
+            .into_iter()
+            .flat_map(|o| o.1)
+            .collect();
+        assert_eq!(tds, tds1[..5], "5 rows on 4 threads: shards of 2, 2 and 1");
         let (mut l, mut rb2) = (Learner::new(q.clone(), 2), rb.clone());
         update(
             &mut l,
