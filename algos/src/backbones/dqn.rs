@@ -718,14 +718,12 @@ fn update(
         _ => 1.0,
     };
     let outs = sharded_td(l, rb, &mb, cfg, (a, kappa));
-    let mut loss = 0f32;
-    let mut q = Vec::with_capacity(bs * a);
-    let tds = outs.into_iter().flat_map(|(sum, tds, qs)| {
+    let (mut loss, mut tds, mut q) = (0f32, Vec::with_capacity(bs), Vec::with_capacity(bs * a));
+    for (sum, shard_tds, shard_q) in outs {
         loss += sum;
-        q.extend(qs);
-        tds
-    });
-    let tds: Vec<f32> = tds.collect();
+        tds.extend(shard_tds);
+        q.extend(shard_q);
+    }
     if let Some(p) = &mut rb.prio {
         mb.idx.iter().zip(&tds).for_each(|(&i, &d)| p.update(i, d));
     }
