@@ -9,7 +9,7 @@ pub mod run_cmd;
 mod slurm;
 mod sweep_cmd;
 mod train_cmd;
-mod train_dqn;
+pub mod train_dqn;
 
 use clap::{Arg, ArgAction, ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
 

@@ -43,11 +43,16 @@ pub struct TrainArgs {
     /// in pixels (e.g. Pong's court without the scores: 34,0,160,160); the whole frame if unset.
     #[arg(long)]
     pub crop: Option<String>,
+    /// DQN: keep only some of the game's actions (`RestrictActions`): N, the first N (RADIAL-DQN
+    /// keeps Pong's first 4: NOOP, FIRE, RIGHT, LEFT), or a list of indices, e.g. 0,2,3 (Pong's
+    /// NOOP, RIGHT, LEFT); all of them if unset.
+    #[arg(long)]
+    pub actions: Option<String>,
     /// DQN: `radial` takes RADIAL-DQN's observation and actions (one 84×84 frame, no stack; the
     /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack;
     /// `small` the best measured Pong learner (a smaller network at one update per step on two
-    /// threads, a 50k buffer, 3-step returns, prioritized replay, on Pong the court alone:
-    /// --crop 34,0,160,160; docs/games/README.md).
+    /// threads, a 50k buffer, 3-step returns, prioritized replay, on Pong the court alone and no
+    /// FIRE twins: --crop 34,0,160,160 --actions 0,2,3; docs/games/README.md).
     #[arg(long)]
     pub dqn_preset: Option<String>,
     /// DQN: a setting of DqnConfig, e.g. --dqn n_step=3 --dqn learning_rate=2.5e-4

@@ -29,28 +29,33 @@ use std::time::Instant;
 pub const DEFAULT_SCREEN: usize = 42;
 pub const DEFAULT_STACK: usize = 4;
 
-/// The pipeline of `--dqn-preset` (`--screen`, `--stack` and `--crop` unless `radial`).
+/// The pipeline of `--dqn-preset` (`--screen`, `--stack`, `--crop` and `--actions` unless
+/// `radial`); `small` on Pong crops to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`] unless told.
 fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
+    let small_pong = a.dqn_preset.as_deref() == Some("small") && id == "PongNative-v0";
     match a.dqn_preset.as_deref() {
         None | Some("small") => Ok(Pipeline {
             screen: a.screen,
             stack: a.stack,
-            actions: None,
+            actions: match a.actions.as_deref() {
+                Some(k) => Some(Kept::parse(k)?),
+                None => small_pong.then_some(PONG_NO_FIRE),
+            },
             crop: match a.crop.as_deref() {
                 Some(c) => Some(parse_crop(c)?),
-                None if a.dqn_preset.as_deref() == Some("small") && id == "PongNative-v0" => {
-                    Some(PONG_COURT)
-                }
-                None => None,
+                None => small_pong.then_some(PONG_COURT),
             },
         }),
         Some("radial") if a.crop.is_some() => {
             bail!("--crop: the radial preset keeps the whole frame (its 168×168 crop is left out)")
         }
+        Some("radial") if a.actions.is_some() => {
+            bail!("--actions: the radial preset keeps RADIAL-DQN's own action sets")
+        }
         Some("radial") => Ok(Pipeline {
             screen: 84,
             stack: 1,
-            actions: radial_actions(id),
+            actions: radial_actions(id).map(Kept::first),
             crop: None,
         }),
         Some(p) => bail!("unknown --dqn-preset `{p}`; known: radial, small"),
@@ -66,6 +71,10 @@ pub const PONG_COURT: Crop = Crop {
     height: 160,
     width: 160,
 };
+
+/// Pong's NOOP, RIGHT and LEFT without their FIRE twins (FIRE does nothing in this Pong):
+/// `--dqn-preset small` keeps these three on Pong (docs/games/README.md, "the action set").
+pub const PONG_NO_FIRE: Kept = Kept(0b1101);
 
 /// `--crop TOP,LEFT,HEIGHT,WIDTH` (pixels of the game's 210 × 160 frame).
 fn parse_crop(s: &str) -> Result<Crop> {
@@ -103,13 +112,63 @@ fn stack(env: &EnvArgs, pipe: Pipeline, clip: bool) -> Result<Box<dyn Env>> {
 }
 
 /// What a DQN policy sees of a game: frames cropped (None: whole), resized to `screen`²,
-/// `stack` of them stacked, the first `actions` actions kept (None: all).
+/// `stack` of them stacked, the `actions` kept (None: all).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pipeline {
     pub screen: usize,
     pub stack: usize,
-    pub actions: Option<usize>,
+    pub actions: Option<Kept>,
     pub crop: Option<Crop>,
+}
+
+/// The actions of a game a pipeline keeps, as a set of indices < 32 (bit i: action i).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Kept(u32);
+
+impl Kept {
+    /// The first `n` actions (RADIAL-DQN's restricted sets).
+    pub fn first(n: usize) -> Kept {
+        Kept(((1u64 << n.min(32)) - 1) as u32)
+    }
+    /// The kept indices, ascending.
+    pub fn list(self) -> Vec<usize> {
+        (0..32).filter(|i| self.0 >> i & 1 == 1).collect()
+    }
+    /// `--actions`: `N` (the first N) or a list `A,B,…` of the game's action indices.
+    fn parse(s: &str) -> Result<Kept> {
+        let bad = || format!("--actions `{s}`: give N (the first N) or indices A,B,… below 32");
+        let v: Vec<usize> = s
+            .split(',')
+            .map(|p| p.trim().parse())
+            .collect::<Result<_, _>>()
+            .ok()
+            .filter(|v: &Vec<usize>| v.iter().all(|&i| i < 32))
+            .with_context(bad)?;
+        match v[..] {
+            [n] if !s.contains(',') => Ok(Kept::first(n)),
+            _ => Ok(Kept(v.iter().fold(0, |m, &i| m | 1 << i))),
+        }
+    }
+    /// As config.json and the policy's meta record it: N when the first N, else the list.
+    fn to_json(self) -> serde_json::Value {
+        let l = self.list();
+        if Kept::first(l.len()) == self {
+            l.len().into()
+        } else {
+            serde_json::json!(l)
+        }
+    }
+    fn from_json(v: &serde_json::Value) -> Result<Option<Kept>> {
+        match v {
+            serde_json::Value::Null => Ok(None),
+            v if v.is_u64() => Ok(Some(Kept::first(v.as_u64().unwrap_or(0) as usize))),
+            v => {
+                let l: Vec<usize> = serde_json::from_value(v.clone())
+                    .context("the policy's kept_actions: a number or a list")?;
+                Ok(Some(Kept(l.iter().fold(0, |m, &i| m | 1 << (i % 32)))))
+            }
+        }
+    }
 }
 
 impl Pipeline {
@@ -126,14 +185,14 @@ impl Pipeline {
     fn record(&self, into: &mut serde_json::Value) {
         into["screen"] = self.screen.into();
         into["stack"] = self.stack.into();
-        into["kept_actions"] = serde_json::json!(self.actions);
+        into["kept_actions"] = self.actions.map_or(serde_json::Value::Null, Kept::to_json);
         if let Some(c) = self.crop {
             into["crop"] = serde_json::json!(c);
         }
     }
 
     /// The pipeline a policy's meta records ([`Self::record`]).
-    fn from_meta(meta: &serde_json::Value) -> Result<Self> {
+    pub fn from_meta(meta: &serde_json::Value) -> Result<Self> {
         let n = |k: &str| {
             meta[k]
                 .as_u64()
@@ -143,7 +202,7 @@ impl Pipeline {
         Ok(Self {
             screen: n("screen")?,
             stack: n("stack")?,
-            actions: meta["kept_actions"].as_u64().map(|n| n as usize),
+            actions: Kept::from_json(&meta["kept_actions"])?,
             crop: match meta.get("crop") {
                 None | Some(serde_json::Value::Null) => None,
                 Some(c) => Some(serde_json::from_value(c.clone()).context("the policy's crop")?),
@@ -155,7 +214,7 @@ impl Pipeline {
 /// [`stack`] around an env already made (the raw game, or the game at an evolution stage).
 pub fn stack_on(env: Box<dyn Env>, pipe: Pipeline, clip: bool) -> Result<Box<dyn Env>> {
     let env: Box<dyn Env> = match pipe.actions {
-        Some(n) => Box::new(RestrictActions::new(env, n)?),
+        Some(k) => Box::new(RestrictActions::subset(env, &k.list())?),
         None => env,
     };
     let cfg = AtariConfig {
@@ -219,8 +278,8 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// over the first 100k steps (the settings of Lapan's *Deep Reinforcement Learning Hands-On* Pong
 /// examples on a smaller network), and a 50k buffer instead of Lapan's 10k (−12.3 and −16.7 with
 /// 10k on the same seeds). Its update runs on two shards (`update_threads = 2`, this machine's two
-/// cores: 1.55× the agent steps/s, docs/performance.md); on Pong it also crops the frames to
-/// [`PONG_COURT`].
+/// cores: 1.55× the agent steps/s, docs/performance.md); on Pong its pipeline ([`pipeline`]) also
+/// crops the frames to [`PONG_COURT`] and keeps the actions [`PONG_NO_FIRE`].
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,
@@ -496,26 +555,29 @@ mod tests {
             "--dqn-preset",
             "small",
             "--steps",
-            "600000",
+            "1100000",
         ];
         let cfg = cfg_of(&small).unwrap();
         let run = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/docs/results/dqn/pong-small-court-2t-s1-600k/config.json"
+            "/docs/results/dqn/pong-small-court-actions3-2t-s1-1100k/config.json"
         ))
         .unwrap();
         let run: serde_json::Value = serde_json::from_str(&run).unwrap();
         let want: DqnConfig = serde_json::from_value(run["dqn"].clone()).unwrap();
-        assert_eq!(cfg.eps_fraction, 1.0 / 6.0);
+        assert_eq!(cfg.eps_fraction, 1.0 / 11.0);
         assert_eq!((cfg.buffer_size, cfg.update_threads), (50_000, 2));
         assert_eq!(DqnConfig { seed: 1, ..cfg }, want);
         let pipe = pipe_of(&small).unwrap();
         assert_eq!(pipe.crop, Some(PONG_COURT));
+        assert_eq!(pipe.actions.map(Kept::list), Some(vec![0, 2, 3]));
         assert_eq!(Pipeline::from_meta(&run).unwrap(), pipe);
         let whole = pipe_of(&[&small[..], &["--crop", "0,0,210,160"]].concat()).unwrap();
         assert_eq!(whole.crop.map(|c| c.height), Some(210));
+        let six = pipe_of(&[&small[..], &["--actions", "6"]].concat()).unwrap();
+        assert_eq!(six.actions, Some(Kept::first(6)));
         let freeway = pipe_of(&["--env", "freeway", "--dqn-preset", "small"]).unwrap();
-        assert_eq!(freeway.crop, None);
+        assert_eq!((freeway.crop, freeway.actions), (None, None));
         assert_eq!(pipe_of(&["--env", "pong"]).unwrap(), Pipeline::DEFAULT);
         let wide = cfg_of(&[&small[..], &["--dqn", "hidden=[256]"]].concat()).unwrap();
         assert_eq!(wide.hidden, vec![256]);
@@ -585,5 +647,43 @@ mod tests {
             "34,0,160,160",
         ];
         assert!(pipe_of(&radial).is_err());
+    }
+
+    /// `--actions N` keeps the first N and is recorded as N (as the radial runs' meta has it),
+    /// a list is recorded as the list; both come back from the meta and reach the env's action
+    /// space; malformed lists, actions the game lacks and `--actions` beside radial's own sets are
+    /// refused before any training.
+    #[test]
+    fn kept_actions_are_part_of_the_pipeline_and_its_record() {
+        let four = pipe_of(&["--env", "pong", "--actions", "4"]).unwrap();
+        let three = pipe_of(&["--env", "pong", "--actions", "0,2,3"]).unwrap();
+        assert_eq!(four.actions.map(Kept::list), Some(vec![0, 1, 2, 3]));
+        assert_eq!(three.actions.map(Kept::list), Some(vec![0, 2, 3]));
+        for (pipe, want) in [
+            (four, serde_json::json!(4)),
+            (three, serde_json::json!([0, 2, 3])),
+        ] {
+            let mut meta = serde_json::json!({});
+            pipe.record(&mut meta);
+            assert_eq!(meta["kept_actions"], want);
+            assert_eq!(Pipeline::from_meta(&meta).unwrap(), pipe);
+            let env = stack_on(make_with("pong", &Default::default()).unwrap(), pipe, false);
+            assert_eq!(env.unwrap().action_space().flat_dim(), 1);
+        }
+        let radial = pipe_of(&["--env", "pong", "--dqn-preset", "radial"]).unwrap();
+        assert_eq!(radial.actions, Some(Kept::first(4)));
+        let too_many = pipe_of(&["--env", "pong", "--actions", "0,6"]).unwrap();
+        let e = stack_on(
+            make_with("pong", &Default::default()).unwrap(),
+            too_many,
+            false,
+        );
+        assert!(format!("{:#}", e.err().unwrap()).contains("RestrictActions"));
+        for bad in ["", "a", "0,,2", "40"] {
+            let e = pipe_of(&["--env", "pong", "--actions", bad]).unwrap_err();
+            assert!(format!("{e:#}").contains("--actions"), "{bad}: {e:#}");
+        }
+        let both = ["--env", "pong", "--dqn-preset", "radial", "--actions", "3"];
+        assert!(pipe_of(&both).is_err());
     }
 }

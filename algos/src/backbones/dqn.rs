@@ -6,9 +6,10 @@
 //! - a replay buffer of `buffer_size` transitions. Each step's observation is stored once, and a
 //!   transition's next observation is the following step's, so a stacked frame costs one copy
 //!   per step. Observations are bytes, scaled by 1/255 when fed to the network;
-//! - every `train_freq` steps after `learning_starts`, one Adam step on a minibatch of Huber
-//!   losses (δ = 1) between Q(s, a) and y = r + γ (1 − d) Q′(s′, a′). With `double`, a′ is the
+//! - every `train_freq` steps after `learning_starts`, `gradient_steps` Adam steps, each on a
+//!   minibatch of Huber losses (δ = 1) between Q(s, a) and y = r + γ (1 − d) Q′(s′, a′). With `double`, a′ is the
 //!   online network's argmax (van Hasselt et al. 2016); otherwise it is Q′'s own max;
+//! - `learning_rate_end`: Adam's learning rate decayed linearly to it after `learning_starts`;
 //! - the target network Q′ is copied from Q every `target_update` steps;
 //! - `n_step` returns (Sutton 1988; Rainbow's multi-step target): y = Σ_{k<n} γ^k r_{t+k} +
 //!   γ^n (1 − d) Q′(s_{t+n}, a′), the window cut at an episode's end;
@@ -66,6 +67,10 @@ pub const NATURE_CNN: [ConvSpec; 3] = [
     },
 ];
 
+fn one() -> usize {
+    1
+}
+
 /// DQN's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -76,7 +81,14 @@ pub struct DqnConfig {
     pub batch_size: usize,
     pub gamma: f32,
     pub learning_rate: f64,
+    /// Adam's learning rate at the last step: it decays linearly from `learning_rate` at
+    /// `learning_starts` to this at `total_steps` (SB3's `linear_schedule`; None: constant).
+    #[serde(default)]
+    pub learning_rate_end: Option<f64>,
     pub train_freq: usize,
+    /// Minibatch updates every `train_freq` steps (SB3's `gradient_steps`).
+    #[serde(default = "one")]
+    pub gradient_steps: usize,
     pub target_update: usize,
     pub eps_start: f64,
     pub eps_end: f64,
@@ -112,7 +124,9 @@ impl Default for DqnConfig {
             batch_size: 32,
             gamma: 0.99,
             learning_rate: 1e-4,
+            learning_rate_end: None,
             train_freq: 4,
+            gradient_steps: 1,
             target_update: 1000,
             eps_start: 1.0,
             eps_end: 0.01,
@@ -469,16 +483,27 @@ fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<((usize, usize, usize), usize
 }
 
 impl DqnConfig {
+    /// Adam's learning rate at `step` (`learning_rate_end`'s linear decay, if set).
+    pub fn learning_rate_at(&self, step: usize) -> f64 {
+        let Some(end) = self.learning_rate_end else {
+            return self.learning_rate;
+        };
+        let span = self.total_steps.saturating_sub(self.learning_starts).max(1) as f64;
+        let done = (step.saturating_sub(self.learning_starts) as f64 / span).min(1.0);
+        self.learning_rate * (1.0 - done) + end * done
+    }
     /// The settings' own checks (those that need no env), for a caller to run before any work.
     pub fn validate(&self) -> Result<()> {
         if self.batch_size == 0
             || self.train_freq == 0
+            || self.gradient_steps == 0
             || self.target_update == 0
             || self.n_step == 0
             || self.buffer_size < 2 * self.n_step.max(1)
         {
             return Err(AlgoError::Invalid(
-                "DQN: batch_size, train_freq, target_update and n_step ≥ 1, buffer_size ≥ 2·n_step"
+                "DQN: batch_size, train_freq, gradient_steps, target_update and n_step ≥ 1, \
+                 buffer_size ≥ 2·n_step"
                     .into(),
             ));
         }
@@ -489,6 +514,17 @@ impl DqnConfig {
             )));
         }
         ez_greedy::check_mu(self.ez_mu)?;
+        let lrs = [Some(self.learning_rate), self.learning_rate_end];
+        if lrs
+            .iter()
+            .flatten()
+            .any(|lr| !(lr.is_finite() && *lr > 0.0))
+        {
+            return Err(AlgoError::Invalid(format!(
+                "DQN: learning_rate and learning_rate_end must be positive, got {} and {:?}",
+                self.learning_rate, self.learning_rate_end
+            )));
+        }
         if let Some(p) = &self.per {
             p.check().map_err(AlgoError::Invalid)?;
         }
@@ -696,7 +732,7 @@ fn update(
     rb: &mut Replay,
     cfg: &DqnConfig,
     a: usize,
-    (eps, beta): (f32, f64),
+    (eps, beta, lr): (f32, f64, f64),
     rng: &mut ChaCha12Rng,
 ) -> f32 {
     let bs = cfg.batch_size;
@@ -737,8 +773,7 @@ fn update(
         let actions: Vec<usize> = mb.idx.iter().map(|&i| rb.actions[i]).collect();
         loss += radial_term(l, &s, &q, &actions, (a, cfg.dueling), eps, 1.0 - kappa);
     }
-    l.adam
-        .step_params(cfg.learning_rate, l.q.params_mut(), l.grads.params());
+    l.adam.step_params(lr, l.q.params_mut(), l.grads.params());
     l.grads
         .params_mut()
         .for_each(|g| g.iter_mut().for_each(|v| *v = 0.0));
@@ -932,7 +967,10 @@ fn train_loop(
                 .per
                 .as_ref()
                 .map_or(1.0, |p| p.beta_at(step, cfg.total_steps));
-            loss = update(&mut l, &mut rb, cfg, a, (eps, beta), &mut rng);
+            let lr = cfg.learning_rate_at(step);
+            for _ in 0..cfg.gradient_steps {
+                loss = update(&mut l, &mut rb, cfg, a, (eps, beta, lr), &mut rng);
+            }
         }
         if step % cfg.target_update == 0 {
             l.target = l.q.clone();
@@ -1143,7 +1181,7 @@ mod tests {
             &mut rb2,
             &cfg,
             3,
-            (0.0, 0.4),
+            (0.0, 0.4, cfg.learning_rate),
             &mut ChaCha12Rng::seed_from_u64(1),
         );
         assert!(
@@ -1155,6 +1193,43 @@ mod tests {
             ..cfg
         };
         assert!(bad.validate().is_err());
+    }
+
+    /// `learning_rate_end` decays the rate linearly from `learning_starts` to the last step and
+    /// is refused when not positive; unset, the rate is constant; `gradient_steps = 0` is refused.
+    #[test]
+    fn the_learning_rate_decays_from_learning_starts_to_the_last_step() {
+        let cfg = DqnConfig {
+            total_steps: 1010,
+            learning_starts: 10,
+            learning_rate: 1e-3,
+            learning_rate_end: Some(1e-4),
+            ..DqnConfig::default()
+        };
+        let at = |s| cfg.learning_rate_at(s);
+        assert_eq!(
+            (at(0), at(10), at(1010), at(5000)),
+            (1e-3, 1e-3, 1e-4, 1e-4)
+        );
+        assert!((at(510) - 5.5e-4).abs() < 1e-12, "{}", at(510));
+        assert!(cfg.validate().is_ok());
+        let constant = DqnConfig {
+            learning_rate_end: None,
+            ..cfg.clone()
+        };
+        assert_eq!(constant.learning_rate_at(700), 1e-3);
+        for bad in [0.0, -1e-4, f64::NAN] {
+            let c = DqnConfig {
+                learning_rate_end: Some(bad),
+                ..cfg.clone()
+            };
+            assert!(c.validate().is_err(), "learning_rate_end = {bad}");
+        }
+        let none = DqnConfig {
+            gradient_steps: 0,
+            ..cfg
+        };
+        assert!(none.validate().is_err());
     }
 
     /// A small MLP DQN for the bandit, `steps` long.
@@ -1199,6 +1274,16 @@ mod tests {
             ..cfg.clone()
         };
         let p_per = train(&mut Lights::new(), &per, &mut |_| {}).unwrap();
+        let twice = DqnConfig {
+            gradient_steps: 2,
+            learning_rate_end: Some(1e-4),
+            ..cfg.clone()
+        };
+        let p_twice = train(&mut Lights::new(), &twice, &mut |_| {}).unwrap();
+        assert_ne!(
+            p_twice.net.params().collect::<Vec<_>>(),
+            p.net.params().collect::<Vec<_>>()
+        );
         for good in 0..2 {
             let mut data = vec![0u8; 2];
             data[good] = 255;
@@ -1210,6 +1295,11 @@ mod tests {
             });
             assert_eq!(p.act(&obs).unwrap(), good);
             assert_eq!(p_per.act(&obs).unwrap(), good, "with prioritized replay");
+            assert_eq!(
+                p_twice.act(&obs).unwrap(),
+                good,
+                "2 updates a step, lr decayed"
+            );
         }
         let again = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
         assert_eq!(

@@ -134,6 +134,29 @@ mod tests {
         assert!(four.step(&Action::Discrete(3)).is_ok());
         assert!(four.step(&Action::Discrete(4)).is_err());
         assert!(crate::wrappers::RestrictActions::new(crate::make("pong").unwrap(), 7).is_err());
+        // A subset renumbers: Pong's NOOP, RIGHT, LEFT as 0, 1, 2 play as the game's 0, 2, 3.
+        let subset = |keep: &[usize]| {
+            crate::wrappers::RestrictActions::subset(crate::make("pong").unwrap(), keep)
+        };
+        let (mut three, mut six) = (subset(&[0, 2, 3]).unwrap(), crate::make("pong").unwrap());
+        assert_eq!(
+            three.action_space(),
+            &Space::Discrete(crate::spaces::Discrete { n: 3 })
+        );
+        three.reset(Some(4)).unwrap();
+        six.reset(Some(4)).unwrap();
+        for k in 0..300 {
+            let (a, b) = [(0, 0), (1, 2), (2, 3)][k / 7 % 3];
+            let (x, y) = (
+                three.step(&Action::Discrete(a)),
+                six.step(&Action::Discrete(b)),
+            );
+            assert_eq!(x.unwrap().obs, y.unwrap().obs, "step {k}");
+        }
+        assert!(three.step(&Action::Discrete(3)).is_err());
+        for bad in [&[][..], &[0, 0], &[1, 6]] {
+            assert!(subset(bad).is_err(), "{bad:?}");
+        }
         assert!(FrameStackObservation::new(crate::make("hopper").unwrap(), 4).is_err());
     }
 }

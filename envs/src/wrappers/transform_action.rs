@@ -46,23 +46,37 @@ impl<E: Env> Env for ClipAction<E> {
     forward_env!(spaces);
 }
 
-/// Keeps the first `n` actions of a discrete action space (RADIAL-DQN's restricted action sets:
-/// the first 4 of Pong's, the first 6 of Bank Heist's and Road Runner's); an action ≥ `n` is
+/// Keeps some of a discrete action space's actions, renumbered 0, 1, …: the first `n`
+/// ([`RestrictActions::new`]; RADIAL-DQN's restricted action sets: the first 4 of Pong's, the
+/// first 6 of Bank Heist's and Road Runner's) or any list of them ([`RestrictActions::subset`],
+/// e.g. Pong's NOOP, RIGHT, LEFT without their FIRE twins); an action past the kept ones is
 /// refused.
 pub struct RestrictActions<E> {
     env: E,
     space: Space,
+    keep: Vec<usize>,
 }
 
 impl<E: Env> RestrictActions<E> {
     pub fn new(env: E, n: usize) -> Result<Self> {
+        Self::subset(env, &(0..n).collect::<Vec<_>>())
+    }
+    /// Keeps the actions `keep` (distinct, in the order given): action i is the env's `keep[i]`.
+    pub fn subset(env: E, keep: &[usize]) -> Result<Self> {
+        let distinct = keep
+            .iter()
+            .all(|a| keep.iter().filter(|b| *b == a).count() == 1);
         match env.action_space() {
-            Space::Discrete(d) if (1..=d.n).contains(&n) => Ok(Self {
-                env,
-                space: Space::Discrete(crate::spaces::Discrete { n }),
-            }),
+            Space::Discrete(d) if !keep.is_empty() && distinct && keep.iter().all(|&a| a < d.n) => {
+                Ok(Self {
+                    env,
+                    space: Space::Discrete(crate::spaces::Discrete { n: keep.len() }),
+                    keep: keep.to_vec(),
+                })
+            }
             other => Err(crate::error::EnvError::Invalid(format!(
-                "RestrictActions keeps 1..=n of a discrete action space; asked for {n} of {other}"
+                "RestrictActions keeps distinct actions of a discrete action space, at least one; \
+                 asked for {keep:?} of {other}"
             ))),
         }
     }
@@ -74,7 +88,10 @@ impl<E: Env> Env for RestrictActions<E> {
     }
     fn step(&mut self, action: &Action) -> Result<Step> {
         action.validate(&self.space)?;
-        self.env.step(action)
+        match action {
+            Action::Discrete(i) => self.env.step(&Action::Discrete(self.keep[*i])),
+            other => self.env.step(other),
+        }
     }
     fn observation_space(&self) -> &Space {
         self.env.observation_space()
