@@ -14,8 +14,7 @@
 //! ```
 use anyhow::Context;
 use rand::{Rng, SeedableRng};
-use serl_bench::algos::backbones::dqn::DqnPolicy;
-use serl_bench::cli::train_dqn::{PONG_COURT, Pipeline, stack_on};
+use serl_bench::cli::train_dqn::{PONG_COURT, Pipeline, load_policy, stack_on};
 use serl_bench::envs::{Action, Env, Obs, make};
 use std::path::Path;
 
@@ -126,9 +125,9 @@ fn main() -> anyhow::Result<()> {
         &mut track,
     )?;
     if let Some(dir) = args.get(2) {
-        let (pol, meta) = DqnPolicy::load(Path::new(dir))?;
         // The policy's own pipeline (its crop and kept actions), as `serl-bench eval` reads it.
-        let mut env = stack_on(make("pong")?, Pipeline::from_meta(&meta)?, false)?;
+        let (pol, pipe) = load_policy(Path::new(dir), "pong")?;
+        let mut env = stack_on(make("pong")?, pipe, false)?;
         for eps in [0.0, 0.01, 0.05] {
             let mut rng = rand::rngs::StdRng::seed_from_u64(7);
             let mut act = |o: &Obs| {

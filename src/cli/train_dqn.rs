@@ -164,8 +164,10 @@ impl Kept {
             v if v.is_u64() => Ok(Some(Kept::first(v.as_u64().unwrap_or(0) as usize))),
             v => {
                 let l: Vec<usize> = serde_json::from_value(v.clone())
-                    .context("the policy's kept_actions: a number or a list")?;
-                Ok(Some(Kept(l.iter().fold(0, |m, &i| m | 1 << (i % 32)))))
+                    .ok()
+                    .filter(|l: &Vec<usize>| l.iter().all(|&i| i < 32))
+                    .context("the policy's kept_actions: a number or a list of indices below 32")?;
+                Ok(Some(Kept(l.iter().fold(0, |m, &i| m | 1 << i))))
             }
         }
     }
@@ -192,7 +194,7 @@ impl Pipeline {
     }
 
     /// The pipeline a policy's meta records ([`Self::record`]).
-    pub fn from_meta(meta: &serde_json::Value) -> Result<Self> {
+    fn from_meta(meta: &serde_json::Value) -> Result<Self> {
         let n = |k: &str| {
             meta[k]
                 .as_u64()
@@ -278,8 +280,9 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// over the first 100k steps (the settings of Lapan's *Deep Reinforcement Learning Hands-On* Pong
 /// examples on a smaller network), and a 50k buffer instead of Lapan's 10k (−12.3 and −16.7 with
 /// 10k on the same seeds). Its update runs on two shards (`update_threads = 2`, this machine's two
-/// cores: 1.55× the agent steps/s, docs/performance.md); on Pong its pipeline ([`pipeline`]) also
-/// crops the frames to [`PONG_COURT`] and keeps the actions [`PONG_NO_FIRE`].
+/// cores: 1.55× the agent steps/s, docs/performance.md). Adam's rate decays linearly from 1e-4 to
+/// 1e-5 (Pong, 1.1M steps, one seed: greedy +4.6 against −3.0 at a constant rate). On Pong its
+/// pipeline ([`pipeline`]) also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,
@@ -293,6 +296,7 @@ fn small_preset(cfg: &mut DqnConfig) {
     cfg.learning_starts = 10_000;
     cfg.n_step = 3;
     cfg.per = Some(PerConfig::default());
+    cfg.learning_rate_end = Some(1e-5);
     cfg.update_threads = 2;
     cfg.eps_fraction = (100_000.0 / cfg.total_steps.max(1) as f64).min(1.0);
 }
@@ -560,7 +564,7 @@ mod tests {
         let cfg = cfg_of(&small).unwrap();
         let run = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/docs/results/dqn/pong-small-court-actions3-2t-s1-1100k/config.json"
+            "/docs/results/dqn/pong-small-court-actions3-2t-lrdecay-s1-1100k/config.json"
         ))
         .unwrap();
         let run: serde_json::Value = serde_json::from_str(&run).unwrap();
