@@ -136,13 +136,15 @@ impl Kept {
     }
     /// `--actions`: `N` (the first N) or a list `A,B,…` of the game's action indices.
     fn parse(s: &str) -> Result<Kept> {
-        let bad = || format!("--actions `{s}`: give N (the first N) or indices A,B,… below 32");
+        let bad =
+            || format!("--actions `{s}`: give N (the first N) or distinct indices A,B,… below 32");
+        let distinct = |v: &Vec<usize>| v.iter().all(|a| v.iter().filter(|b| *b == a).count() == 1);
         let v: Vec<usize> = s
             .split(',')
             .map(|p| p.trim().parse())
             .collect::<Result<_, _>>()
             .ok()
-            .filter(|v: &Vec<usize>| v.iter().all(|&i| i < 32))
+            .filter(|v: &Vec<usize>| v.iter().all(|&i| i < 32) && distinct(v))
             .with_context(bad)?;
         match v[..] {
             [n] if !s.contains(',') => Ok(Kept::first(n)),
@@ -683,7 +685,7 @@ mod tests {
             false,
         );
         assert!(format!("{:#}", e.err().unwrap()).contains("RestrictActions"));
-        for bad in ["", "a", "0,,2", "40"] {
+        for bad in ["", "a", "0,,2", "40", "0,2,0"] {
             let e = pipe_of(&["--env", "pong", "--actions", bad]).unwrap_err();
             assert!(format!("{e:#}").contains("--actions"), "{bad}: {e:#}");
         }
