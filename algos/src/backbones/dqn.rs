@@ -7,8 +7,9 @@
 //!   transition's next observation is the following step's, so a stacked frame costs one copy
 //!   per step. Observations are bytes, scaled by 1/255 when fed to the network;
 //! - every `train_freq` steps after `learning_starts`, `gradient_steps` Adam steps, each on a
-//!   minibatch of Huber losses (δ = 1) between Q(s, a) and y = r + γ (1 − d) Q′(s′, a′). With `double`, a′ is the
-//!   online network's argmax (van Hasselt et al. 2016); otherwise it is Q′'s own max;
+//!   minibatch of Huber losses (δ = 1) between Q(s, a) and y = r + γ (1 − d) Q′(s′, a′). With
+//!   `double`, a′ is the online network's argmax (van Hasselt et al. 2016); otherwise it is
+//!   Q′'s own max;
 //! - `learning_rate_end`: Adam's learning rate decayed linearly to it after `learning_starts`;
 //! - the target network Q′ is copied from Q every `target_update` steps;
 //! - `n_step` returns (Sutton 1988; Rainbow's multi-step target): y = Σ_{k<n} γ^k r_{t+k} +
@@ -67,10 +68,6 @@ pub const NATURE_CNN: [ConvSpec; 3] = [
     },
 ];
 
-fn one() -> usize {
-    1
-}
-
 /// DQN's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -83,11 +80,9 @@ pub struct DqnConfig {
     pub learning_rate: f64,
     /// Adam's learning rate at the last step: it decays linearly from `learning_rate` at
     /// `learning_starts` to this at `total_steps` (SB3's `linear_schedule`; None: constant).
-    #[serde(default)]
     pub learning_rate_end: Option<f64>,
     pub train_freq: usize,
     /// Minibatch updates every `train_freq` steps (SB3's `gradient_steps`).
-    #[serde(default = "one")]
     pub gradient_steps: usize,
     pub target_update: usize,
     pub eps_start: f64,
