@@ -1,5 +1,5 @@
-//! What the DQN's Pong frames allow, against what the DQN does (issue 15: the trained π_0 stays
-//! near −6 while a paddle that tracks the ball from the game's state wins by +16.5). Plays full
+//! What the DQN's Pong frames allow, against what the DQN does (issue 15: the trained π_0s score
+//! −6 to +7 while a paddle that tracks the ball from the game's state wins by +16.5). Plays full
 //! games of `PongNative-v0` behind `train`'s ALE stack (`--dqn-preset small`: the court crop,
 //! 42 × 42, 4 frames) with:
 //!

@@ -130,6 +130,10 @@ impl Kept {
     pub fn first(n: usize) -> Kept {
         Kept(((1u64 << n.min(32)) - 1) as u32)
     }
+    /// The set of `indices` (each below 32).
+    fn of(indices: &[usize]) -> Kept {
+        Kept(indices.iter().fold(0, |m, &i| m | 1 << i))
+    }
     /// The kept indices, ascending.
     pub fn list(self) -> Vec<usize> {
         (0..32).filter(|i| self.0 >> i & 1 == 1).collect()
@@ -148,7 +152,7 @@ impl Kept {
             .with_context(bad)?;
         match v[..] {
             [n] if !s.contains(',') => Ok(Kept::first(n)),
-            _ => Ok(Kept(v.iter().fold(0, |m, &i| m | 1 << i))),
+            _ => Ok(Kept::of(&v)),
         }
     }
     /// As config.json and the policy's meta record it: N when the first N, else the list.
@@ -163,13 +167,13 @@ impl Kept {
     fn from_json(v: &serde_json::Value) -> Result<Option<Kept>> {
         match v {
             serde_json::Value::Null => Ok(None),
-            v if v.is_u64() => Ok(Some(Kept::first(v.as_u64().unwrap_or(0) as usize))),
+            v if v.is_u64() => Ok(v.as_u64().map(|n| Kept::first(n as usize))),
             v => {
                 let l: Vec<usize> = serde_json::from_value(v.clone())
                     .ok()
                     .filter(|l: &Vec<usize>| l.iter().all(|&i| i < 32))
                     .context("the policy's kept_actions: a number or a list of indices below 32")?;
-                Ok(Some(Kept(l.iter().fold(0, |m, &i| m | 1 << i))))
+                Ok(Some(Kept::of(&l)))
             }
         }
     }
