@@ -10,7 +10,8 @@
 //!   minibatch of Huber losses (δ = 1) between Q(s, a) and y = r + γ (1 − d) Q′(s′, a′). With
 //!   `double`, a′ is the online network's argmax (van Hasselt et al. 2016); otherwise it is
 //!   Q′'s own max;
-//! - `learning_rate_end`: Adam's learning rate decayed linearly to it after `learning_starts`;
+//! - `learning_rate_end`: Adam's learning rate decayed linearly to it after `learning_starts`
+//!   (over `learning_rate_decay_steps` steps, then held; unset: until the last step);
 //! - the target network Q′ is copied from Q every `target_update` steps;
 //! - `n_step` returns (Sutton 1988; Rainbow's multi-step target): y = Σ_{k<n} γ^k r_{t+k} +
 //!   γ^n (1 − d) Q′(s_{t+n}, a′), the window cut at an episode's end;
@@ -43,7 +44,7 @@ use super::prioritized_replay::{PerConfig, Priorities};
 use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::conv::{ConvNet, ConvSpec, ConvTape, IbpTape};
-use crate::nn::dense::{self, Adam};
+use crate::nn::dense::{self, Adam, AdamStep};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
@@ -81,6 +82,9 @@ pub struct DqnConfig {
     /// Adam's learning rate at the last step: it decays linearly from `learning_rate` at
     /// `learning_starts` to this at `total_steps` (SB3's `linear_schedule`; None: constant).
     pub learning_rate_end: Option<f64>,
+    /// Steps after `learning_starts` over which the rate decays to `learning_rate_end`, then
+    /// held there (None: until `total_steps`). Without `learning_rate_end` it has no effect.
+    pub learning_rate_decay_steps: Option<usize>,
     pub train_freq: usize,
     /// Minibatch updates every `train_freq` steps (SB3's `gradient_steps`).
     pub gradient_steps: usize,
@@ -120,6 +124,7 @@ impl Default for DqnConfig {
             gamma: 0.99,
             learning_rate: 1e-4,
             learning_rate_end: None,
+            learning_rate_decay_steps: None,
             train_freq: 4,
             gradient_steps: 1,
             target_update: 1000,
@@ -483,7 +488,10 @@ impl DqnConfig {
         let Some(end) = self.learning_rate_end else {
             return self.learning_rate;
         };
-        let span = self.total_steps.saturating_sub(self.learning_starts).max(1) as f64;
+        let span = self
+            .learning_rate_decay_steps
+            .unwrap_or(self.total_steps.saturating_sub(self.learning_starts))
+            .max(1) as f64;
         let done = (step.saturating_sub(self.learning_starts) as f64 / span).min(1.0);
         self.learning_rate * (1.0 - done) + end * done
     }
@@ -520,6 +528,12 @@ impl DqnConfig {
                 self.learning_rate, self.learning_rate_end
             )));
         }
+        if self.learning_rate_decay_steps == Some(0) {
+            return Err(AlgoError::Invalid(
+                "DQN: learning_rate_decay_steps must be ≥ 1 (unset it to decay until the last step)"
+                    .into(),
+            ));
+        }
         if let Some(p) = &self.per {
             p.check().map_err(AlgoError::Invalid)?;
         }
@@ -552,6 +566,9 @@ struct Learner {
     tape_act: ConvTape,
     /// RADIAL's IBP pass (its buffers reused from update to update).
     ibp: IbpTape,
+    /// Threads for shards 1.. of an update and for the upper halves of its Adam step (kept from
+    /// update to update; None with one shard).
+    pool: Option<rayon::ThreadPool>,
 }
 
 impl Learner {
@@ -568,6 +585,13 @@ impl Learner {
                 .collect(),
             tape_act: ConvTape::default(),
             ibp: IbpTape::default(),
+            pool: (threads > 1).then(|| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads - 1)
+                    .thread_name(|k| format!("dqn-shard-{}", k + 1))
+                    .build()
+                    .expect("the update's threads")
+            }),
             q,
         }
     }
@@ -664,61 +688,195 @@ fn sharded_td(
 ) -> Vec<ShardOut> {
     let bs = mb.idx.len();
     let (a, kappa) = ak;
-    // Shards of `chunk` rows, the last one shorter: 5 rows on 4 threads are 2 + 2 + 1.
-    let chunk = bs.div_ceil(l.shards.len().min(bs));
-    let n = bs.div_ceil(chunk);
+    let (chunk, n) = shard_split(bs, l.shards.len());
     let Learner {
         q,
         target,
         grads,
         shards,
+        pool,
         ..
     } = l;
     let nets = (&*q, &*target);
     let (first, rest) = shards.split_at_mut(1);
-    let outs = std::thread::scope(|scope| {
-        let spawned: Vec<_> = rest
-            .iter_mut()
-            .enumerate()
-            .take(n - 1)
-            .map(|(k, sh)| {
-                let rows = (k + 1) * chunk..((k + 2) * chunk).min(bs);
-                scope.spawn(move || {
-                    let _ftz = dense::FlushSubnormals::new();
-                    let mut g = sh.grads.take().expect("a shard's gradient");
-                    let out = shard_td(sh, &mut g, nets, rb, mb, rows, cfg, (a, kappa, bs));
-                    sh.grads = Some(g);
-                    out
-                })
-            })
-            .collect();
-        let mut outs = vec![shard_td(
+    let mut outs: Vec<Option<ShardOut>> = (0..n).map(|_| None).collect();
+    let (out0, out_rest) = outs.split_at_mut(1);
+    let mut first_shard = || {
+        let rows = 0..chunk.min(bs);
+        out0[0] = Some(shard_td(
             &mut first[0],
             grads,
             nets,
             rb,
             mb,
-            0..chunk.min(bs),
+            rows,
             cfg,
             (a, kappa, bs),
-        )];
-        outs.extend(
-            spawned
-                .into_iter()
-                .map(|h| h.join().expect("a shard's thread")),
-        );
-        outs
-    });
-    for sh in rest.iter_mut().take(n - 1) {
+        ));
+    };
+    match pool {
+        Some(pool) if n > 1 => pool.in_place_scope(|scope| {
+            for (k, (sh, slot)) in rest.iter_mut().zip(out_rest).enumerate() {
+                let rows = (k + 1) * chunk..((k + 2) * chunk).min(bs);
+                scope.spawn(move |_| {
+                    let _ftz = dense::FlushSubnormals::new();
+                    let mut g = sh.grads.take().expect("a shard's gradient");
+                    *slot = Some(shard_td(
+                        sh,
+                        &mut g,
+                        nets,
+                        rb,
+                        mb,
+                        rows,
+                        cfg,
+                        (a, kappa, bs),
+                    ));
+                    sh.grads = Some(g);
+                });
+            }
+            first_shard();
+        }),
+        _ => first_shard(),
+    }
+    outs.into_iter()
+        .map(|o| o.expect("every shard ran"))
+        .collect()
+}
+
+/// `bs` rows on `threads` shards: shards of `chunk` rows, the last one shorter (5 rows on 4
+/// threads are 2 + 2 + 1), so `n` ≤ `threads` of them hold rows. Returns (chunk, n).
+fn shard_split(bs: usize, threads: usize) -> (usize, usize) {
+    let chunk = bs.div_ceil(threads.min(bs));
+    (chunk, bs.div_ceil(chunk))
+}
+
+/// The gradients of the `used` shards after the first added into the learner's in shard order
+/// (and zeroed).
+fn add_shard_grads(l: &mut Learner, used: usize) {
+    for sh in l.shards.iter_mut().skip(1).take(used - 1) {
         let g = sh.grads.as_mut().expect("a shard's gradient");
-        for (dst, src) in grads.params_mut().zip(g.params_mut()) {
+        for (dst, src) in l.grads.params_mut().zip(g.params_mut()) {
             dst.iter_mut().zip(src.iter_mut()).for_each(|(d, s)| {
                 *d += *s;
                 *s = 0.0;
             });
         }
     }
-    outs
+}
+
+/// One parameter tensor's share of [`sum_and_step`]: its parameters, the learner's gradient, the
+/// shards' gradients still to add (in shard order) and Adam's moments.
+struct StepPart<'a> {
+    p: &'a mut [f32],
+    g: &'a mut [f32],
+    shards: Vec<&'a mut [f32]>,
+    m: &'a mut [f32],
+    v: &'a mut [f32],
+}
+
+impl<'a> StepPart<'a> {
+    /// Cut in two at the middle: the lower and the upper half.
+    fn halves(self) -> (StepPart<'a>, StepPart<'a>) {
+        let at = self.p.len() / 2;
+        let (p0, p1) = self.p.split_at_mut(at);
+        let (g0, g1) = self.g.split_at_mut(at);
+        let (m0, m1) = self.m.split_at_mut(at);
+        let (v0, v1) = self.v.split_at_mut(at);
+        let (s0, s1) = self.shards.into_iter().map(|s| s.split_at_mut(at)).unzip();
+        let lower = StepPart {
+            p: p0,
+            g: g0,
+            shards: s0,
+            m: m0,
+            v: v0,
+        };
+        (
+            lower,
+            StepPart {
+                p: p1,
+                g: g1,
+                shards: s1,
+                m: m1,
+                v: v1,
+            },
+        )
+    }
+
+    /// g ← g + Σ shards (each zeroed), Adam's step along g, g ← 0, block by block (in cache).
+    fn run(self, step: &AdamStep) {
+        const BLOCK: usize = 2048;
+        let StepPart {
+            p,
+            g,
+            mut shards,
+            m,
+            v,
+        } = self;
+        for (b, ((p, g), (m, v))) in p
+            .chunks_mut(BLOCK)
+            .zip(g.chunks_mut(BLOCK))
+            .zip(m.chunks_mut(BLOCK).zip(v.chunks_mut(BLOCK)))
+            .enumerate()
+        {
+            for s in shards.iter_mut() {
+                let s = &mut s[b * BLOCK..b * BLOCK + g.len()];
+                g.iter_mut().zip(s.iter_mut()).for_each(|(d, s)| {
+                    *d += *s;
+                    *s = 0.0;
+                });
+            }
+            step.apply(p, g, m, v);
+            g.fill(0.0);
+        }
+    }
+}
+
+/// Adam's step along the learner's gradient, the gradients of shards 1..`fold` added into it
+/// first (in shard order, as [`add_shard_grads`] does; `fold` ≤ 1: none), then every gradient
+/// zeroed. With two or more shards each tensor's upper half is summed and stepped on a second
+/// thread. Every step is elementwise, so the bits are those of the sum then the step on one thread.
+fn sum_and_step(l: &mut Learner, lr: f64, fold: usize) {
+    let step = l.adam.next_step(lr);
+    let Learner {
+        q,
+        grads,
+        adam,
+        shards,
+        pool,
+        ..
+    } = l;
+    let mut shard_params: Vec<_> = shards
+        .iter_mut()
+        .skip(1)
+        .take(fold.saturating_sub(1))
+        .map(|sh| sh.grads.as_mut().expect("a shard's gradient").params_mut())
+        .collect();
+    let parts = q
+        .params_mut()
+        .zip(grads.params_mut())
+        .zip(adam.moments_mut())
+        .map(|((p, g), (m, v))| StepPart {
+            p,
+            g,
+            shards: shard_params
+                .iter_mut()
+                .map(|it| &mut it.next().expect("a shard's tensor")[..])
+                .collect(),
+            m,
+            v,
+        });
+    let Some(pool) = pool else {
+        parts.for_each(|part| part.run(&step));
+        return;
+    };
+    let (lower, upper): (Vec<_>, Vec<_>) = parts.map(StepPart::halves).unzip();
+    pool.in_place_scope(|scope| {
+        scope.spawn(|_| {
+            let _ftz = dense::FlushSubnormals::new();
+            upper.into_iter().for_each(|part| part.run(&step));
+        });
+        lower.into_iter().for_each(|part| part.run(&step));
+    });
 }
 
 /// One minibatch update at radius `eps` (RADIAL's term when > 0); returns the loss.
@@ -759,7 +917,10 @@ fn update(
         mb.idx.iter().zip(&tds).for_each(|(&i, &d)| p.update(i, d));
     }
     let mut loss = kappa * loss / bs as f32;
-    if kappa < 1.0 {
+    let (_, used) = shard_split(bs, l.shards.len());
+    let radial = kappa < 1.0;
+    if radial {
+        add_shard_grads(l, used);
         let s: Vec<f32> = l
             .shards
             .iter()
@@ -768,10 +929,7 @@ fn update(
         let actions: Vec<usize> = mb.idx.iter().map(|&i| rb.actions[i]).collect();
         loss += radial_term(l, &s, &q, &actions, (a, cfg.dueling), eps, 1.0 - kappa);
     }
-    l.adam.step_params(lr, l.q.params_mut(), l.grads.params());
-    l.grads
-        .params_mut()
-        .for_each(|g| g.iter_mut().for_each(|v| *v = 0.0));
+    sum_and_step(l, lr, if radial { 0 } else { used });
     loss
 }
 
@@ -1132,6 +1290,7 @@ mod tests {
             let mut l = Learner::new(q.clone(), threads);
             l.target = ConvNet::new((6, 6, 2), &spec, &[8], 4, 8).unwrap();
             let outs = sharded_td(&mut l, &rb, &mb, &cfg, (3, 1.0));
+            add_shard_grads(&mut l, shard_split(32, threads).1);
             let tds: Vec<f32> = outs.into_iter().flat_map(|o| o.1).collect();
             (
                 l.grads.params().flatten().copied().collect::<Vec<f32>>(),
@@ -1170,6 +1329,34 @@ mod tests {
             .flat_map(|o| o.1)
             .collect();
         assert_eq!(tds, tds1[..5], "5 rows on 4 threads: shards of 2, 2 and 1");
+        // The fused sum and Adam step on two threads: the bits of the sum, then the step, on one.
+        for (threads, rows) in [(2, &mb), (3, &mb), (4, &five)] {
+            let stepped = |fused: bool| {
+                let mut l = Learner::new(q.clone(), threads);
+                for _ in 0..3 {
+                    sharded_td(&mut l, &rb, rows, &cfg, (3, 1.0));
+                    let used = shard_split(rows.idx.len(), threads).1;
+                    if fused {
+                        sum_and_step(&mut l, 1e-2, used);
+                    } else {
+                        add_shard_grads(&mut l, used);
+                        l.adam.step_params(1e-2, l.q.params_mut(), l.grads.params());
+                        l.grads.params_mut().for_each(|g| g.fill(0.0));
+                    }
+                }
+                let zero = std::iter::once(&l.grads)
+                    .chain(l.shards.iter().filter_map(|sh| sh.grads.as_ref()))
+                    .all(|g| g.params().flatten().all(|&v| v == 0.0));
+                assert!(
+                    zero,
+                    "{threads} threads: every gradient zeroed after the step"
+                );
+                let bits = |n: &ConvNet| n.params().flatten().map(|v| v.to_bits()).collect();
+                (bits(&l.q), l.adam.m.concat(), l.adam.v.concat())
+            };
+            let (fused, plain): ((Vec<u32>, _, _), _) = (stepped(true), stepped(false));
+            assert_eq!(fused, plain, "{threads} threads: fused step");
+        }
         let (mut l, mut rb2) = (Learner::new(q.clone(), 2), rb.clone());
         update(
             &mut l,
@@ -1213,6 +1400,18 @@ mod tests {
             ..cfg.clone()
         };
         assert_eq!(constant.learning_rate_at(700), 1e-3);
+        let short = DqnConfig {
+            learning_rate_decay_steps: Some(100),
+            ..cfg.clone()
+        };
+        let at = |s| short.learning_rate_at(s);
+        assert_eq!((at(10), at(110), at(700)), (1e-3, 1e-4, 1e-4));
+        assert!((at(60) - 5.5e-4).abs() < 1e-12, "{}", at(60));
+        let zero = DqnConfig {
+            learning_rate_decay_steps: Some(0),
+            ..cfg.clone()
+        };
+        assert!(zero.validate().is_err());
         for bad in [0.0, -1e-4, f64::NAN] {
             let c = DqnConfig {
                 learning_rate_end: Some(bad),

@@ -418,23 +418,56 @@ impl Adam {
         params: impl Iterator<Item = &'a mut Vec<f32>>,
         grads: impl Iterator<Item = &'a Vec<f32>>,
     ) {
+        let step = self.next_step(lr);
+        let moments = self.m.iter_mut().zip(self.v.iter_mut());
+        for ((p, g), (m, v)) in params.zip(grads).zip(moments) {
+            step.apply(p, g, m, v);
+        }
+    }
+    /// Counts one more step and returns its constants, for a caller that applies it to slices of
+    /// the tensors itself (on several threads, say) with [`AdamStep::apply`].
+    pub fn next_step(&mut self, lr: f64) -> AdamStep {
         self.time += 1;
         let (b1, b2) = (self.beta_1, self.beta_2);
         let bc2_sqrt = (1.0 - b2.powi(self.time)).sqrt();
-        let c = bc2_sqrt / (1.0 - b1.powi(self.time));
-        let eps = self.epsilon * bc2_sqrt;
-        let lr = lr as f32;
-        let moments = self.m.iter_mut().zip(self.v.iter_mut());
-        for ((p, g), (m, v)) in params.zip(grads).zip(moments) {
-            assert!(
-                p.len() == m.len() && g.len() == m.len(),
-                "Adam: parameter sizes"
-            );
-            for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-                *m = *m * b1 + g * (1.0 - b1);
-                *v = *v * b2 + g * g * (1.0 - b2);
-                *p -= (*m * c / (v.sqrt() + eps)) * lr;
-            }
+        AdamStep {
+            b1,
+            b2,
+            c: bc2_sqrt / (1.0 - b1.powi(self.time)),
+            eps: self.epsilon * bc2_sqrt,
+            lr: lr as f32,
+        }
+    }
+    /// The first and second moments of each parameter tensor, in the order stepped.
+    pub fn moments_mut(&mut self) -> impl Iterator<Item = (&mut Vec<f32>, &mut Vec<f32>)> {
+        self.m.iter_mut().zip(self.v.iter_mut())
+    }
+}
+
+/// One Adam step's constants, the bias corrections folded in (Kingma & Ba 2015, Algorithm 1 with
+/// ε scaled by √(1 − β₂ᵗ), as PyTorch and burn do): θ ← θ − lr · c · m / (√v + ε′).
+#[derive(Clone, Copy, Debug)]
+pub struct AdamStep {
+    b1: f32,
+    b2: f32,
+    c: f32,
+    eps: f32,
+    lr: f32,
+}
+
+impl AdamStep {
+    /// The step on (a slice of) one tensor: parameters `p`, gradient `g`, moments `m` and `v`, all
+    /// of one length. Elementwise, so slices of a tensor may be stepped apart, in any order.
+    pub fn apply(&self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        assert!(
+            p.len() == m.len() && g.len() == m.len() && v.len() == m.len(),
+            "Adam: parameter sizes"
+        );
+        let AdamStep { b1, b2, c, eps, lr } = *self;
+        for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+            *m = *m * b1 + g * (1.0 - b1);
+            *v = *v * b2 + g * g * (1.0 - b2);
+            *p -= (*m * c / (v.sqrt() + eps)) * lr;
         }
     }
 }
