@@ -287,8 +287,13 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// examples on a smaller network), and a 50k buffer instead of Lapan's 10k (−12.3 and −16.7 with
 /// 10k on the same seeds). Its update runs on two shards (`update_threads = 2`, this machine's two
 /// cores: 1.55× the agent steps/s, docs/performance.md). Adam's rate decays linearly from 1e-4 to
-/// 1e-5 (Pong, 1.1M steps, one seed: greedy +4.6 against −3.0 at a constant rate). On Pong its
-/// pipeline ([`pipeline`]) also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
+/// 1e-5 over the first 490k steps after learning starts and is then held (Pong, seed 1, batch 32:
+/// +7.4 training return over 550–600k steps against 0.0 with the decay over 1.1M steps, which itself
+/// scored +4.6 greedy against −3.0 at a constant rate). Its minibatch is 16
+/// rows, not 32: an update costs its multiply-adds, so batch 16 makes 1.65× the steps per second and
+/// learned as much per step (greedy +5.2 against +4.6 after 1.1M steps). Both together, 2M steps in
+/// 29 minutes: greedy +10.3 on seed 1 (docs/games/README.md). On Pong its pipeline ([`pipeline`])
+/// also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,
@@ -303,6 +308,8 @@ fn small_preset(cfg: &mut DqnConfig) {
     cfg.n_step = 3;
     cfg.per = Some(PerConfig::default());
     cfg.learning_rate_end = Some(1e-5);
+    cfg.learning_rate_decay_steps = Some(490_000);
+    cfg.batch_size = 16;
     cfg.update_threads = 2;
     cfg.eps_fraction = (100_000.0 / cfg.total_steps.max(1) as f64).min(1.0);
 }
@@ -565,17 +572,18 @@ mod tests {
             "--dqn-preset",
             "small",
             "--steps",
-            "1100000",
+            "2000000",
         ];
         let cfg = cfg_of(&small).unwrap();
         let run = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/docs/results/dqn/pong-small-court-actions3-2t-lrdecay-s1-1100k/config.json"
+            "/docs/results/dqn/pong-small-b16-decay490k-s1-2000k/config.json"
         ))
         .unwrap();
         let run: serde_json::Value = serde_json::from_str(&run).unwrap();
         let want: DqnConfig = serde_json::from_value(run["dqn"].clone()).unwrap();
-        assert_eq!(cfg.eps_fraction, 1.0 / 11.0);
+        assert_eq!(cfg.eps_fraction, 0.05);
+        assert_eq!(cfg.learning_rate_at(500_000), 1e-5);
         assert_eq!((cfg.buffer_size, cfg.update_threads), (50_000, 2));
         assert_eq!(DqnConfig { seed: 1, ..cfg }, want);
         let pipe = pipe_of(&small).unwrap();
