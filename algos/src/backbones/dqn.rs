@@ -701,19 +701,11 @@ fn sharded_td(
     let (first, rest) = shards.split_at_mut(1);
     let mut outs: Vec<Option<ShardOut>> = (0..n).map(|_| None).collect();
     let (out0, out_rest) = outs.split_at_mut(1);
-    let mut first_shard = || {
-        let rows = 0..chunk.min(bs);
-        out0[0] = Some(shard_td(
-            &mut first[0],
-            grads,
-            nets,
-            rb,
-            mb,
-            rows,
-            cfg,
-            (a, kappa, bs),
-        ));
+    // Every shard's pass differs only in its shard, gradient and rows (a `Copy` closure: shared refs).
+    let td = move |sh: &mut Shard, g: &mut ConvNet, rows| {
+        Some(shard_td(sh, g, nets, rb, mb, rows, cfg, (a, kappa, bs)))
     };
+    let mut first_shard = || out0[0] = td(&mut first[0], grads, 0..chunk.min(bs));
     match pool {
         Some(pool) if n > 1 => pool.in_place_scope(|scope| {
             for (k, (sh, slot)) in rest.iter_mut().zip(out_rest).enumerate() {
@@ -721,16 +713,7 @@ fn sharded_td(
                 scope.spawn(move |_| {
                     let _ftz = dense::FlushSubnormals::new();
                     let mut g = sh.grads.take().expect("a shard's gradient");
-                    *slot = Some(shard_td(
-                        sh,
-                        &mut g,
-                        nets,
-                        rb,
-                        mb,
-                        rows,
-                        cfg,
-                        (a, kappa, bs),
-                    ));
+                    *slot = td(sh, &mut g, rows);
                     sh.grads = Some(g);
                 });
             }
