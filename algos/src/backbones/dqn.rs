@@ -21,7 +21,8 @@
 //!   drawn in proportion to |δ|^α, each loss weighted by its importance weight. RADIAL's robust
 //!   term stays unweighted;
 //! - `update_threads`: the minibatch cut into that many shards, each passed forward and back on a
-//!   thread of its own, the gradients summed in shard order (deterministic for a shard count).
+//!   thread of its own (a pool the learner keeps), the gradients summed in shard order
+//!   (deterministic for a shard count), fused with Adam's step on two threads.
 //!
 //! The network ([`crate::nn::conv::ConvNet`]) is `conv` convolutions (ReLU, valid padding) then
 //! fully connected `hidden` layers; `conv = []` makes it an MLP on the flattened frame.
@@ -676,9 +677,10 @@ fn shard_td(
     (loss, tds, q)
 }
 
-/// [`shard_td`] on every shard of the learner, shard k > 0 on a thread of its own (with
-/// subnormals flushed, as on the calling thread); their gradients are added into the learner's in
-/// shard order, so the numbers depend on the shard count, never on the threads' timing.
+/// [`shard_td`] on every shard of the learner, shard k > 0 on the learner's pool (with subnormals
+/// flushed, as on the calling thread). Shard 0's gradient goes into the learner's, the others' stay
+/// in their shards until [`sum_and_step`] (or [`add_shard_grads`]) adds them in shard order, so the
+/// numbers depend on the shard count, never on the threads' timing.
 fn sharded_td(
     l: &mut Learner,
     rb: &Replay,
