@@ -142,13 +142,15 @@ impl Kept {
     fn parse(s: &str) -> Result<Kept> {
         let bad =
             || format!("--actions `{s}`: give N (the first N) or distinct indices A,B,… below 32");
-        let distinct = |v: &Vec<usize>| v.iter().all(|a| v.iter().filter(|b| *b == a).count() == 1);
         let v: Vec<usize> = s
             .split(',')
             .map(|p| p.trim().parse())
             .collect::<Result<_, _>>()
             .ok()
-            .filter(|v: &Vec<usize>| v.iter().all(|&i| i < 32) && distinct(v))
+            .filter(|v: &Vec<usize>| {
+                // Distinct: the set holds as many indices as the list.
+                v.iter().all(|&i| i < 32) && Kept::of(v).0.count_ones() as usize == v.len()
+            })
             .with_context(bad)?;
         match v[..] {
             [n] if !s.contains(',') => Ok(Kept::first(n)),
@@ -289,11 +291,11 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// cores: 1.55× the agent steps/s, docs/performance.md). Adam's rate decays linearly from 1e-4 to
 /// 1e-5 over the first 490k steps after learning starts and is then held (Pong, seed 1, batch 32:
 /// +7.4 training return over 550–600k steps against 0.0 with the decay over 1.1M steps, which itself
-/// scored +4.6 greedy against −3.0 at a constant rate). Its minibatch is 16
-/// rows, not 32: an update costs its multiply-adds, so batch 16 makes 1.65× the steps per second and
-/// learned as much per step (greedy +5.2 against +4.6 after 1.1M steps). Both together, 2M steps in
-/// 29 minutes: greedy +10.3 on seed 1 (docs/games/README.md). On Pong its pipeline ([`pipeline`])
-/// also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
+/// scored +4.6 greedy against −3.0 at a constant rate). Its minibatch is 16 rows, not 32: an update
+/// costs its multiply-adds, so batch 16 makes 1.65× the steps per second and learned as much per
+/// step (greedy +5.2 against +4.6 after 1.1M steps). Both together, 2M steps in 29 minutes: greedy
+/// +10.3 on seed 1 (docs/games/README.md). On Pong its pipeline ([`pipeline`]) also crops the
+/// frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,

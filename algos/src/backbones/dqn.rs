@@ -892,6 +892,7 @@ fn update(
         _ => 1.0,
     };
     let outs = sharded_td(l, rb, &mb, cfg, (a, kappa));
+    let used = outs.len();
     let (mut loss, mut tds, mut q) = (0f32, Vec::with_capacity(bs), Vec::with_capacity(bs * a));
     for (sum, shard_tds, shard_q) in outs {
         loss += sum;
@@ -902,7 +903,6 @@ fn update(
         mb.idx.iter().zip(&tds).for_each(|(&i, &d)| p.update(i, d));
     }
     let mut loss = kappa * loss / bs as f32;
-    let (_, used) = shard_split(bs, l.shards.len());
     let radial = kappa < 1.0;
     if radial {
         add_shard_grads(l, used);
