@@ -86,6 +86,10 @@ pub struct DqnConfig {
     /// Steps after `learning_starts` over which the rate decays to `learning_rate_end`, then
     /// held there (None: until `total_steps`). Without `learning_rate_end` it has no effect.
     pub learning_rate_decay_steps: Option<usize>,
+    /// A second linear decay after `learning_rate_decay_steps`: from `learning_rate_end` on to
+    /// this at `total_steps` instead of holding `learning_rate_end` (None: held). It needs both
+    /// of them set.
+    pub learning_rate_final: Option<f64>,
     pub train_freq: usize,
     /// Minibatch updates every `train_freq` steps (SB3's `gradient_steps`).
     pub gradient_steps: usize,
@@ -126,6 +130,7 @@ impl Default for DqnConfig {
             learning_rate: 1e-4,
             learning_rate_end: None,
             learning_rate_decay_steps: None,
+            learning_rate_final: None,
             train_freq: 4,
             gradient_steps: 1,
             target_update: 1000,
@@ -484,17 +489,23 @@ fn check(env: &dyn Env, cfg: &DqnConfig) -> Result<((usize, usize, usize), usize
 }
 
 impl DqnConfig {
-    /// Adam's learning rate at `step` (`learning_rate_end`'s linear decay, if set).
+    /// Adam's learning rate at `step`: `learning_rate_end`'s linear decay, if set, and after it
+    /// `learning_rate_final`'s, if set.
     pub fn learning_rate_at(&self, step: usize) -> f64 {
         let Some(end) = self.learning_rate_end else {
             return self.learning_rate;
         };
-        let span = self
-            .learning_rate_decay_steps
-            .unwrap_or(self.total_steps.saturating_sub(self.learning_starts))
-            .max(1) as f64;
-        let done = (step.saturating_sub(self.learning_starts) as f64 / span).min(1.0);
-        self.learning_rate * (1.0 - done) + end * done
+        let after = step.saturating_sub(self.learning_starts);
+        let rest = self.total_steps.saturating_sub(self.learning_starts);
+        let span = self.learning_rate_decay_steps.unwrap_or(rest);
+        let lerp = |a: f64, b: f64, done: usize, of: usize| {
+            let t = (done as f64 / of.max(1) as f64).min(1.0);
+            a * (1.0 - t) + b * t
+        };
+        match self.learning_rate_final {
+            Some(last) if after > span => lerp(end, last, after - span, rest.saturating_sub(span)),
+            _ => lerp(self.learning_rate, end, after, span),
+        }
     }
     /// The settings' own checks (those that need no env), for a caller to run before any work.
     pub fn validate(&self) -> Result<()> {
@@ -518,16 +529,30 @@ impl DqnConfig {
             )));
         }
         ez_greedy::check_mu(self.ez_mu)?;
-        let lrs = [Some(self.learning_rate), self.learning_rate_end];
+        let lrs = [
+            Some(self.learning_rate),
+            self.learning_rate_end,
+            self.learning_rate_final,
+        ];
         if lrs
             .iter()
             .flatten()
             .any(|lr| !(lr.is_finite() && *lr > 0.0))
         {
             return Err(AlgoError::Invalid(format!(
-                "DQN: learning_rate and learning_rate_end must be positive, got {} and {:?}",
-                self.learning_rate, self.learning_rate_end
+                "DQN: learning_rate, learning_rate_end and learning_rate_final must be positive, \
+                 got {}, {:?} and {:?}",
+                self.learning_rate, self.learning_rate_end, self.learning_rate_final
             )));
+        }
+        if self.learning_rate_final.is_some()
+            && (self.learning_rate_end.is_none() || self.learning_rate_decay_steps.is_none())
+        {
+            return Err(AlgoError::Invalid(
+                "DQN: learning_rate_final continues the decay after learning_rate_decay_steps: \
+                 set learning_rate_end and learning_rate_decay_steps too"
+                    .into(),
+            ));
         }
         if self.learning_rate_decay_steps == Some(0) {
             return Err(AlgoError::Invalid(
@@ -1392,6 +1417,33 @@ mod tests {
         let at = |s| short.learning_rate_at(s);
         assert_eq!((at(10), at(110), at(700)), (1e-3, 1e-4, 1e-4));
         assert!((at(60) - 5.5e-4).abs() < 1e-12, "{}", at(60));
+        let two = DqnConfig {
+            learning_rate_final: Some(1e-5),
+            ..short.clone()
+        };
+        let at = |s| two.learning_rate_at(s);
+        assert_eq!(
+            (at(60), at(110), at(1010), at(5000)),
+            (short.learning_rate_at(60), 1e-4, 1e-5, 1e-5)
+        );
+        assert!((at(560) - 5.5e-5).abs() < 1e-12, "{}", at(560));
+        assert!(two.validate().is_ok());
+        for alone in [
+            DqnConfig {
+                learning_rate_end: None,
+                ..two.clone()
+            },
+            DqnConfig {
+                learning_rate_decay_steps: None,
+                ..two.clone()
+            },
+            DqnConfig {
+                learning_rate_final: Some(0.0),
+                ..two.clone()
+            },
+        ] {
+            assert!(alone.validate().is_err(), "{alone:?}");
+        }
         let zero = DqnConfig {
             learning_rate_decay_steps: Some(0),
             ..cfg.clone()
