@@ -11,7 +11,8 @@
 //!   (and `--kill-on-invalid-dep=yes`, so that a failed pretraining cancels them instead of
 //!   leaving them pending forever); runs whose π_0 is cached are one array with no dependency;
 //! - `jobs.json`: every submission (job id, script, array task → run or π_0), for `status`;
-//! - `state/<name>.exit`: the exit code a task left (`cancelled` on SIGTERM, as `scancel` sends).
+//! - `state/<name>.exit`: the exit code a task left (`cancelled` on SIGTERM, as `scancel` sends: the
+//!   script's trap, or 143 when the signal reached the task's process before the script's trap ran).
 //!
 //! Everything is checked before anything is submitted: the spec (as a local sweep checks it),
 //! `sbatch` on the PATH, the partition (`scontrol show partition`), the account (`sacctmgr`), the
@@ -455,7 +456,8 @@ fn body(out: &Path, exe: &Path, cases: &str, log_dir: &str) -> String {
          rm -f \"$state/$name.exit\"\n\
          trap 'echo cancelled > \"$state/$name.exit\"; kill -TERM \"$child\" 2>/dev/null; exit 143' TERM\n\
          \"$exe\" \"${{args[@]}}\" >> {log_dir}/\"$name.log\" 2>&1 &\nchild=$!\nwait \"$child\"\nrc=$?\n\
-         echo \"$rc\" > \"$state/$name.exit\"\nexit \"$rc\"\n",
+         if [ \"$rc\" -eq 143 ]; then echo cancelled; else echo \"$rc\"; fi > \"$state/$name.exit\"\n\
+         exit \"$rc\"\n",
         quote_path(exe),
         quote_path(&state),
     )
