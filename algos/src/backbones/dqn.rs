@@ -80,11 +80,12 @@ pub struct DqnConfig {
     pub batch_size: usize,
     pub gamma: f32,
     pub learning_rate: f64,
-    /// Adam's learning rate at the last step: it decays linearly from `learning_rate` at
+    /// Adam's learning rate at the end of its decay: it decays linearly from `learning_rate` at
     /// `learning_starts` to this at `total_steps` (SB3's `linear_schedule`; None: constant).
     pub learning_rate_end: Option<f64>,
     /// Steps after `learning_starts` over which the rate decays to `learning_rate_end`, then
-    /// held there (None: until `total_steps`). Without `learning_rate_end` it has no effect.
+    /// held there or decayed on to `learning_rate_final` (None: until `total_steps`). Without
+    /// `learning_rate_end` it has no effect.
     pub learning_rate_decay_steps: Option<usize>,
     /// A second linear decay after `learning_rate_decay_steps`: from `learning_rate_end` on to
     /// this at `total_steps` instead of holding `learning_rate_end` (None: held). It needs both
