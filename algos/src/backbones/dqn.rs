@@ -676,7 +676,7 @@ fn shard_td(
     target.forward_tape(&sh.s2, n, &mut sh.tape_next);
     let q2t = combine(sh.tape_next.output(), a, cfg.dueling);
     let q2o = if cfg.double {
-        q_net.forward_tape(&sh.s2, n, &mut sh.tape_next);
+        q_net.forward_tape_again(&mut sh.tape_next);
         combine(sh.tape_next.output(), a, cfg.dueling)
     } else {
         q2t.clone()

@@ -209,8 +209,27 @@ impl ConvNet {
 
     /// Forward pass on `rows` inputs (`[rows, H·W·C]`), recording into `tape`.
     pub fn forward_tape(&self, x: &[f32], rows: usize, tape: &mut ConvTape) {
-        let n = self.layers.len();
         self.check_input(x, rows);
+        self.forward_from(Some(x), rows, tape);
+    }
+
+    /// The forward pass of `tape`'s last input again, through this network: the first layer's
+    /// input matrix (a convolution's im2col) is reused from the tape instead of rebuilt. The
+    /// tape must come from a network of this one's shape (double DQN's online pass on s′ after
+    /// the target network's: docs/performance.md). The outputs equal [`ConvNet::forward_tape`]'s
+    /// on the same input bit for bit (a test pins it).
+    pub fn forward_tape_again(&self, tape: &mut ConvTape) {
+        let first = self.layers.first().map_or(0, |l| l.rows(tape.rows) * l.inputs);
+        assert!(
+            tape.cols.len() == self.layers.len() && tape.cols[0].len() == first,
+            "ConvNet::forward_tape_again: a tape of another network's shape"
+        );
+        self.forward_from(None, tape.rows, tape);
+    }
+
+    /// [`ConvNet::forward_tape`] on `x`, or (None) on the input matrix already in `tape.cols[0]`.
+    fn forward_from(&self, x: Option<&[f32]>, rows: usize, tape: &mut ConvTape) {
+        let n = self.layers.len();
         tape.rows = rows;
         tape.cols.resize_with(n, Vec::new);
         tape.outs.resize_with(n, Vec::new);
@@ -218,21 +237,25 @@ impl ConvNet {
         // resizing an allocated buffer neither allocates nor clears it.
         for (k, l) in self.layers.iter().enumerate() {
             let (done, rest) = tape.outs.split_at_mut(k);
-            let input: &[f32] = if k == 0 { x } else { &done[k - 1] };
             let r = l.rows(rows);
-            let cols: &[f32] = match l.geom {
-                Some(_) => {
-                    l.columns_into(input, rows, &mut tape.cols[k]);
+            let cols: &[f32] = match (l.geom, k, x) {
+                (_, 0, None) => &tape.cols[0],
+                (Some(_), 0, Some(x)) => {
+                    l.columns_into(x, rows, &mut tape.cols[0]);
+                    &tape.cols[0]
+                }
+                (Some(_), _, _) => {
+                    l.columns_into(&done[k - 1], rows, &mut tape.cols[k]);
                     &tape.cols[k]
                 }
                 // A fully connected layer's input matrix is its input: the backward pass reads it
                 // from the previous output (or the network's input, kept for layer 0).
-                None if k == 0 => {
+                (None, 0, Some(x)) => {
                     tape.cols[0].clear();
                     tape.cols[0].extend_from_slice(x);
                     &tape.cols[0]
                 }
-                None => input,
+                (None, _, _) => &done[k - 1],
             };
             let z = &mut rest[0];
             z.resize(r * l.out, 0.0);
@@ -764,6 +787,29 @@ mod tests {
         }
         assert_eq!(n.layers[1].geom.unwrap().oh, 3, "9 → 4 → 3 rows");
         assert_eq!(n.output_size(), 3);
+    }
+
+    /// Double DQN's second pass on s′ (another network of the same shape, on the tape the first
+    /// left) gives the tape of a fresh pass, bit for bit; a tape of another shape is refused.
+    #[test]
+    fn a_pass_again_on_the_tape_equals_a_fresh_pass() {
+        let x = input(3 * net().input_size(), 2);
+        let dense = |seed| ConvNet::new((9, 8, 2), &[], &[5], 3, seed).unwrap();
+        let mut other = net();
+        other.params_mut().flatten().for_each(|v| *v = 0.5 * *v - 0.01);
+        for (first, second) in [(net(), other), (dense(1), dense(2))] {
+            let (mut again, mut fresh) = (ConvTape::default(), ConvTape::default());
+            first.forward_tape(&x, 3, &mut again);
+            second.forward_tape_again(&mut again);
+            second.forward_tape(&x, 3, &mut fresh);
+            assert_eq!((again.outs, again.cols), (fresh.outs, fresh.cols));
+        }
+        let mut tape = ConvTape::default();
+        net().forward_tape(&x, 3, &mut tape);
+        let refused = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            dense(1).forward_tape_again(&mut tape)
+        }));
+        assert!(refused.is_err(), "a convolutional network's tape, a dense network");
     }
 
     /// L = Σ c ⊙ y for fixed c; its gradient by finite differences in f64 over a few parameters.
