@@ -282,20 +282,19 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
     Ok(cfg)
 }
 
-/// `--dqn-preset small`: the best measured Pong learner (docs/games/README.md, "DQN π_0": −10.0
-/// and −10.5 greedy on seeds 1 and 2 after 300k steps in 25 minutes): the network 16@4s2 → 16@3s2
-/// → 128, one update per agent step from step 10k on, 3-step returns, prioritized replay, ε decayed
-/// over the first 100k steps (the settings of Lapan's *Deep Reinforcement Learning Hands-On* Pong
-/// examples on a smaller network), and a 50k buffer instead of Lapan's 10k (−12.3 and −16.7 with
-/// 10k on the same seeds). Its update runs on two shards (`update_threads = 2`, this machine's two
-/// cores: 1.55× the agent steps/s, docs/performance.md). Adam's rate decays linearly from 1e-4 to
-/// 1e-5 over the first 490k steps after learning starts and is then held (Pong, seed 1, batch 32:
-/// +7.4 training return over 550–600k steps against 0.0 with the decay over 1.1M steps, which itself
-/// scored +4.6 greedy against −3.0 at a constant rate). Its minibatch is 16 rows, not 32: an update
-/// costs its multiply-adds, so batch 16 makes 1.65× the steps per second and learned as much per
-/// step (greedy +5.2 against +4.6 after 1.1M steps). Both together, 2M steps in 29 minutes: greedy
-/// +10.3 on seed 1 (docs/games/README.md). On Pong its pipeline ([`pipeline`]) also crops the
-/// frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
+/// `--dqn-preset small`: the best measured Pong learner (docs/games/README.md, "DQN π_0"): the
+/// network 16@4s2 → 16@3s2 → 256, one update per agent step from step 10k on, 3-step returns,
+/// prioritized replay, ε decayed over the first 100k steps (the settings of Lapan's *Deep
+/// Reinforcement Learning Hands-On* Pong examples on a smaller network), a 50k buffer (−10.0 and
+/// −10.5 greedy on seeds 1 and 2 after 300k steps, against −12.3 and −16.7 with Lapan's 10k), the
+/// update on two shards (`update_threads = 2`, this machine's two cores: 1.55× the agent steps/s,
+/// docs/performance.md), Adam decayed linearly from 1e-4 to 1e-5 over the first 490k steps after
+/// learning starts and then held, and a minibatch of 16 rows (1.65× the steps/s of 32, learning
+/// as much per step): +10.3 and +11.8 greedy in 2M steps with a 128-wide hidden layer (29 minutes
+/// on the eleventh session's machine). Since the thirteenth session the hidden layer is 256 wide:
+/// 1.3× the time per step, and ahead at every 100k steps on seeds 1 and 2 (seed 1: +6.1 over
+/// 500–600k steps against −0.2; greedy +9.1 at 573k steps). On Pong its pipeline ([`pipeline`])
+/// also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,
@@ -303,7 +302,7 @@ fn small_preset(cfg: &mut DqnConfig) {
         stride: 2,
     };
     cfg.conv = vec![conv(16, 4), conv(16, 3)];
-    cfg.hidden = vec![128];
+    cfg.hidden = vec![256];
     cfg.train_freq = 1;
     cfg.buffer_size = 50_000;
     cfg.learning_starts = 10_000;
@@ -574,19 +573,20 @@ mod tests {
             "--dqn-preset",
             "small",
             "--steps",
-            "2000000",
+            "1200000",
         ];
         let cfg = cfg_of(&small).unwrap();
         let run = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/docs/results/dqn/pong-small-b16-decay490k-s1-2000k/config.json"
+            "/docs/results/dqn/pong-preset-h256-2t-s1-1200k/config.json"
         ))
         .unwrap();
         let run: serde_json::Value = serde_json::from_str(&run).unwrap();
         let want: DqnConfig = serde_json::from_value(run["dqn"].clone()).unwrap();
-        assert_eq!(cfg.eps_fraction, 0.05);
+        assert_eq!(cfg.eps_fraction, 100_000.0 / 1_200_000.0);
         assert_eq!(cfg.learning_rate_at(500_000), 1e-5);
         assert_eq!((cfg.buffer_size, cfg.update_threads), (50_000, 2));
+        assert_eq!(cfg.hidden, vec![256]);
         assert_eq!(DqnConfig { seed: 1, ..cfg }, want);
         let pipe = pipe_of(&small).unwrap();
         assert_eq!(pipe.crop, Some(PONG_COURT));
@@ -599,8 +599,8 @@ mod tests {
         let freeway = pipe_of(&["--env", "freeway", "--dqn-preset", "small"]).unwrap();
         assert_eq!((freeway.crop, freeway.actions), (None, None));
         assert_eq!(pipe_of(&["--env", "pong"]).unwrap(), Pipeline::DEFAULT);
-        let wide = cfg_of(&[&small[..], &["--dqn", "hidden=[256]"]].concat()).unwrap();
-        assert_eq!(wide.hidden, vec![256]);
+        let narrow = cfg_of(&[&small[..], &["--dqn", "hidden=[128]"]].concat()).unwrap();
+        assert_eq!(narrow.hidden, vec![128]);
         let a = Cli::try_parse_from([
             "train",
             "--algo",

@@ -219,7 +219,10 @@ impl ConvNet {
     /// the target network's: docs/performance.md). The outputs equal [`ConvNet::forward_tape`]'s
     /// on the same input bit for bit (a test pins it).
     pub fn forward_tape_again(&self, tape: &mut ConvTape) {
-        let first = self.layers.first().map_or(0, |l| l.rows(tape.rows) * l.inputs);
+        let first = self
+            .layers
+            .first()
+            .map_or(0, |l| l.rows(tape.rows) * l.inputs);
         assert!(
             tape.cols.len() == self.layers.len() && tape.cols[0].len() == first,
             "ConvNet::forward_tape_again: a tape of another network's shape"
@@ -796,7 +799,10 @@ mod tests {
         let x = input(3 * net().input_size(), 2);
         let dense = |seed| ConvNet::new((9, 8, 2), &[], &[5], 3, seed).unwrap();
         let mut other = net();
-        other.params_mut().flatten().for_each(|v| *v = 0.5 * *v - 0.01);
+        other
+            .params_mut()
+            .flatten()
+            .for_each(|v| *v = 0.5 * *v - 0.01);
         for (first, second) in [(net(), other), (dense(1), dense(2))] {
             let (mut again, mut fresh) = (ConvTape::default(), ConvTape::default());
             first.forward_tape(&x, 3, &mut again);
@@ -809,7 +815,10 @@ mod tests {
         let refused = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             dense(1).forward_tape_again(&mut tape)
         }));
-        assert!(refused.is_err(), "a convolutional network's tape, a dense network");
+        assert!(
+            refused.is_err(),
+            "a convolutional network's tape, a dense network"
+        );
     }
 
     /// L = Σ c ⊙ y for fixed c; its gradient by finite differences in f64 over a few parameters.

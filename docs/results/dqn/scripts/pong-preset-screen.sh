@@ -5,6 +5,8 @@
 #   NAME=stack2 ./pong-preset-screen.sh --stack 2
 #   NAME=buf200k ./pong-preset-screen.sh --dqn buffer_size=200000
 # Two of them run side by side, one core each. Resumable: run again with the same NAME and arguments.
+# The twelfth and thirteenth sessions' screens ran with the preset's hidden layer 128 wide (their config.json); the
+# preset is 256 wide since, so add `--dqn 'hidden=[128]'` to rerun or resume one of them.
 S=${SEED:-1}
 N=${STEPS:-2000000}
 exec env LD_LIBRARY_PATH=target/mujoco-3.17.0/lib ${SERL_BENCH:-target/release/serl-bench} train --algo dqn --env pong \
