@@ -292,9 +292,10 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// learning starts and then held, and a minibatch of 16 rows (1.65× the steps/s of 32, learning
 /// as much per step): +10.3 and +11.8 greedy in 2M steps with a 128-wide hidden layer (29 minutes
 /// on the eleventh session's machine). Since the thirteenth session the hidden layer is 256 wide:
-/// 1.3× the time per step, and ahead at every 100k steps on seeds 1 and 2 (seed 1: +6.1 over
-/// 500–600k steps against −0.2; greedy +9.1 at 573k steps). On Pong its pipeline ([`pipeline`])
-/// also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
+/// 1.3× the time per step, ahead at every 100k steps on seeds 1 and 2 (seed 1: +7.0 over
+/// 500–600k steps against −0.2), and 1.2M steps in 30.6 and 28.0 minutes on both cores gave
+/// +14.0 and +12.4 greedy over 10 games, +10.8 and +11.3 over 40 (seeds 1 and 2). On Pong its
+/// pipeline ([`pipeline`]) also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,
