@@ -492,6 +492,23 @@ fn train_dqn_resumes_bit_exactly_after_a_kill() {
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!cut.join("summary.json").exists());
+    // The stopped run plays from its checkpoint's Q-network, and says at which step.
+    let eval = |game: &str| {
+        bin()
+            .args(["eval", "--policy", cut.to_str().unwrap(), "--env", game])
+            .args(["--episodes", "1", "--attack-eps", "0"])
+            .output()
+            .unwrap()
+    };
+    let o = eval("pong");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let saved: Value = serde_json::from_slice(&std::fs::read(&state).unwrap()).unwrap();
+    assert_eq!(e["checkpoint_step"], saved["steps"]);
+    assert!(e["mean_return"].as_f64().unwrap() >= -21.0);
+    let o = eval("freeway");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("trained on PongNative-v0"));
     let o = args(&cut).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");

@@ -108,10 +108,13 @@ fn random(env: &mut dyn Env, a: &RenderArgs) -> Result<Vec<Image>> {
     Ok(frames)
 }
 
-/// The policy folder (a run folder or its `policy/`) and its pipeline.
+/// The policy (a run folder, its `policy/`, or a running run's last checkpoint) and its pipeline.
 fn load(dir: &Path, env: &str) -> Result<(DqnPolicy, train_dqn::Pipeline)> {
-    let q = train_dqn::q_network_dir(dir).unwrap_or_else(|| dir.to_path_buf());
-    train_dqn::load_policy(&q, env)
+    match train_dqn::dqn_policy_at(dir, env)? {
+        Some((policy, pipe, _)) => Ok((policy, pipe)),
+        // Let the loader say what is missing.
+        None => train_dqn::load_policy(dir, env),
+    }
 }
 
 /// The first `a.frames` game frames (as `env` shows them) while `policy` plays greedily through

@@ -74,6 +74,8 @@ pub struct TrainArgs {
 #[derive(Args, Debug)]
 pub struct EvalArgs {
     /// A policy folder written by `serl-bench train` (its `policy/` subfolder, or the run folder).
+    /// A DQN run still training or stopped plays its last checkpoint's Q-network (the output's
+    /// `checkpoint_step` says which).
     #[arg(long, required_unless_present = "random")]
     pub policy: Option<PathBuf>,
     /// Uniformly random actions instead of a policy, on an arcade game through the default DQN
@@ -229,8 +231,8 @@ pub fn eval(a: &EvalArgs) -> Result<()> {
     let Some(policy) = &a.policy else {
         return super::train_dqn::eval_random(&a.env, a.episodes, a.seed);
     };
-    if let Some(dir) = super::train_dqn::q_network_dir(policy) {
-        return super::train_dqn::eval(&dir, &a.env, a.episodes, a.seed, a.attack_eps);
+    if let Some(q) = super::train_dqn::dqn_policy_at(policy, &a.env.env)? {
+        return super::train_dqn::eval(q, &a.env, a.episodes, a.seed, a.attack_eps);
     }
     let mut env = make_with(&a.env.env, &parse_kwargs(&a.env.set)?)?;
     let dir = if policy.join("policy").join("policy.json").is_file() {

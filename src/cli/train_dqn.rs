@@ -13,10 +13,11 @@ use super::train_cmd::TrainArgs;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use serl_algos::backbones::dqn::{self, DqnConfig, DqnPolicy, RadialConfig};
+use serl_algos::backbones::munchausen::MunchausenConfig;
 use serl_algos::backbones::pixel_attack::{self, PgdAttack};
 use serl_algos::backbones::prioritized_replay::PerConfig;
 use serl_algos::backbones::train_checkpoint::{self, TrainCheckpoint};
-use serl_algos::nn::conv::ConvSpec;
+use serl_algos::nn::conv::{ConvNet, ConvSpec};
 use serl_envs::wrappers::{
     AtariConfig, AtariPreprocessing, ClipReward, Crop, FrameStackObservation, RestrictActions,
 };
@@ -262,12 +263,17 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
         _ => {}
     }
     let mut v = serde_json::to_value(&cfg)?;
+    // Every setting's key, those left out of the JSON while unset included.
+    let all = serde_json::to_value(DqnConfig {
+        munchausen: Some(MunchausenConfig::default()),
+        ..cfg.clone()
+    })?;
     for kv in &a.dqn_sets {
         let Some((k, val)) = kv.split_once('=') else {
             bail!("--dqn `{kv}`: give KEY=VALUE");
         };
-        if v.get(k).is_none() {
-            let keys: Vec<&str> = v
+        if all.get(k).is_none() {
+            let keys: Vec<&str> = all
                 .as_object()
                 .into_iter()
                 .flatten()
@@ -479,6 +485,12 @@ pub fn eval_random(env: &EnvArgs, episodes: usize, seed: u64) -> Result<()> {
 pub fn load_policy(dir: &Path, env: &str) -> Result<(DqnPolicy, Pipeline)> {
     let (policy, meta) = DqnPolicy::load(dir)?;
     let pipe = Pipeline::from_meta(&meta)?;
+    trained_on(&meta, env, dir)?;
+    Ok((policy, pipe))
+}
+
+/// Refuses a policy whose meta (or run config) `meta` names another game than `env`.
+fn trained_on(meta: &serde_json::Value, env: &str, dir: &Path) -> Result<()> {
     let id = serl_envs::spec(env)?.id;
     let trained_on = meta["env"].as_str().unwrap_or("");
     if !trained_on.is_empty() && trained_on != id {
@@ -487,14 +499,61 @@ pub fn load_policy(dir: &Path, env: &str) -> Result<(DqnPolicy, Pipeline)> {
             dir.display()
         );
     }
-    Ok((policy, pipe))
+    Ok(())
 }
 
-/// `serl-bench eval --policy DIR` on a Q-network: greedy returns on the pipeline it was trained
-/// with (from its meta), and with `--attack-eps` (pixel units / 255; default RADIAL's 3/255)
-/// the return under a 10-step PGD attack.
-pub fn eval(dir: &Path, env: &EnvArgs, episodes: usize, seed: u64, eps: Option<f32>) -> Result<()> {
-    let (policy, pipe) = load_policy(dir, &env.env)?;
+/// The Q-network of a `train --algo dqn|radial-dqn` run still going or stopped (its folder holds no
+/// `policy/` yet): the online network of its last training checkpoint, the pipeline of its
+/// config.json and the step the checkpoint was saved at. None when `run` holds no checkpoint.
+pub fn checkpoint_policy(run: &Path, env: &str) -> Result<Option<(DqnPolicy, Pipeline, u64)>> {
+    let ck = TrainCheckpoint::new(run.join("checkpoint"));
+    let q = ck.dir.join("state").join("q");
+    if !q.join("net.json").is_file() {
+        return Ok(None);
+    }
+    let path = run.join("config.json");
+    let config: serde_json::Value = std::fs::read(&path)
+        .map_err(anyhow::Error::from)
+        .and_then(|t| Ok(serde_json::from_slice(&t)?))
+        .with_context(|| format!("reading the run's {}", path.display()))?;
+    let cfg: DqnConfig = serde_json::from_value(config["dqn"].clone())
+        .with_context(|| format!("the DQN settings of {}", path.display()))?;
+    let (net, _) = ConvNet::load(&q).with_context(|| {
+        format!(
+            "the checkpoint in {} (saved as you read?)",
+            ck.dir.display()
+        )
+    })?;
+    let actions = net.output_size().saturating_sub(usize::from(cfg.dueling));
+    let policy = DqnPolicy::of_net(net, actions, cfg.dueling, &q)?;
+    trained_on(&config, env, run)?;
+    let step = train_checkpoint::peek(&ck)
+        .and_then(|v| v["steps"].as_u64())
+        .with_context(|| format!("the step of the checkpoint in {}", ck.dir.display()))?;
+    Ok(Some((policy, Pipeline::from_meta(&config)?, step)))
+}
+
+/// A Q-network policy at `path`: a finished run folder's `policy/` or a policy folder itself, else
+/// a run's last training checkpoint ([`checkpoint_policy`], with its step); None when `path`
+/// holds no Q-network.
+pub fn dqn_policy_at(path: &Path, env: &str) -> Result<Option<(DqnPolicy, Pipeline, Option<u64>)>> {
+    if let Some(dir) = q_network_dir(path) {
+        let (p, pipe) = load_policy(&dir, env)?;
+        return Ok(Some((p, pipe, None)));
+    }
+    Ok(checkpoint_policy(path, env)?.map(|(p, pipe, step)| (p, pipe, Some(step))))
+}
+
+/// `serl-bench eval --policy PATH` on a Q-network ([`dqn_policy_at`]): greedy returns on the
+/// pipeline it was trained with, and with `--attack-eps` (pixel units / 255; default RADIAL's
+/// 3/255) the return under a 10-step PGD attack. A checkpoint's step is part of the output.
+pub fn eval(
+    (policy, pipe, step): (DqnPolicy, Pipeline, Option<u64>),
+    env: &EnvArgs,
+    episodes: usize,
+    seed: u64,
+    eps: Option<f32>,
+) -> Result<()> {
     let mut e = stack(env, pipe, false)?;
     let eps = eps.unwrap_or(RadialConfig::default().eps);
     if !(eps.is_finite() && eps >= 0.0) {
@@ -515,8 +574,8 @@ pub fn eval(dir: &Path, env: &EnvArgs, episodes: usize, seed: u64, eps: Option<f
     };
     println!(
         "{}",
-        serde_json::json!({"env": e.id(), "episodes": episodes, "mean_return": mean(&clean),
-            "returns": clean, "attack_eps": eps, "attacked_mean_return": attacked.as_deref().map(mean),
+        serde_json::json!({"env": e.id(), "checkpoint_step": step, "episodes": episodes,
+            "mean_return": mean(&clean), "returns": clean, "attack_eps": eps, "attacked_mean_return": attacked.as_deref().map(mean),
             "attacked_returns": attacked})
     );
     Ok(())
@@ -560,6 +619,24 @@ mod tests {
         assert_eq!(per, Some(PerConfig::default()));
         let bad = cfg_of(&["--env", "pong", "--dqn", r#"per={"alpha":2}"#]).unwrap_err();
         assert!(format!("{bad:#}").contains("alpha"), "{bad:#}");
+    }
+
+    /// `--dqn munchausen={}` is a setting although an unset one is left out of the JSON; it
+    /// needs `double=false`, and says so.
+    #[test]
+    fn munchausen_is_a_setting() {
+        let on = [
+            "--env",
+            "pong",
+            "--dqn",
+            "munchausen={}",
+            "--dqn",
+            "double=false",
+        ];
+        let m = cfg_of(&on).unwrap().munchausen;
+        assert_eq!(m, Some(MunchausenConfig::default()));
+        let bad = cfg_of(&["--env", "pong", "--dqn", "munchausen={}"]).unwrap_err();
+        assert!(format!("{bad:#}").contains("double=false"), "{bad:#}");
     }
 
     /// `--dqn-preset small` is the small-network Pong learner of docs/games/README.md (its

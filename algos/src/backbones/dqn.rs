@@ -15,6 +15,9 @@
 //! - the target network Q′ is copied from Q every `target_update` steps;
 //! - `n_step` returns (Sutton 1988; Rainbow's multi-step target): y = Σ_{k<n} γ^k r_{t+k} +
 //!   γ^n (1 − d) Q′(s_{t+n}, a′), the window cut at an episode's end;
+//! - `munchausen` (Vieillard et al. 2020, [`super::munchausen`]): y = r + α·clip(τ ln π′(a|s), l₀, 0)
+//!   + γ (1 − d) Σ π′(a′|s′)(Q′(s′, a′) − τ ln π′(a′|s′)) with π′ = softmax(Q′/τ), in place of
+//!   double DQN's target;
 //! - `dueling` (Wang et al. 2016): the network's last layer has 1 + |A| outputs (V, A) and
 //!   Q = V + A − mean(A);
 //! - `per`: prioritized replay (Schaul et al. 2016, [`super::prioritized_replay`]): minibatches
@@ -41,6 +44,7 @@
 //! uses min(δ², |δ|), which differs by at most a factor 2 in scale.
 use super::dqn_checkpoint::{self, DqnSaved, RowBits};
 use super::ez_greedy::{self, Explorer, Running};
+use super::munchausen::MunchausenConfig;
 use super::prioritized_replay::{PerConfig, Priorities};
 use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
@@ -111,6 +115,11 @@ pub struct DqnConfig {
     pub n_step: usize,
     /// RADIAL-DQN's robust loss (None: plain DQN).
     pub radial: Option<RadialConfig>,
+    /// Munchausen DQN's target ([`super::munchausen`]) instead of double DQN's or Q′'s max
+    /// (None: not used; it needs `double = false`). Left out of a config's JSON when unset, so
+    /// the run folders written before it existed still resume.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub munchausen: Option<MunchausenConfig>,
     /// Prioritized replay ([`super::prioritized_replay`]; None: uniform draws).
     pub per: Option<PerConfig>,
     /// Threads of an update: the minibatch is cut into this many shards, each passed forward
@@ -156,6 +165,7 @@ impl Default for DqnConfig {
             double: true,
             n_step: 1,
             radial: None,
+            munchausen: None,
             per: None,
             update_threads: 1,
             seed: 0,
@@ -250,6 +260,16 @@ impl DqnPolicy {
         let (net, meta) = ConvNet::load(dir)?;
         let actions = meta["actions"].as_u64().unwrap_or(0) as usize;
         let dueling = meta["dueling"].as_bool().unwrap_or(false);
+        Ok((Self::of_net(net, actions, dueling, dir)?, meta))
+    }
+    /// The policy of a Q-network read from `dir` (a training checkpoint's, say): `actions`
+    /// outputs, one more (V) when `dueling`; other output counts are refused.
+    pub fn of_net(
+        net: ConvNet,
+        actions: usize,
+        dueling: bool,
+        dir: &std::path::Path,
+    ) -> Result<DqnPolicy> {
         let want = if dueling { actions + 1 } else { actions };
         if actions == 0 || net.output_size() != want {
             return Err(AlgoError::Checkpoint {
@@ -260,14 +280,11 @@ impl DqnPolicy {
                 ),
             });
         }
-        Ok((
-            DqnPolicy {
-                net,
-                actions,
-                dueling,
-            },
-            meta,
-        ))
+        Ok(DqnPolicy {
+            net,
+            actions,
+            dueling,
+        })
     }
 }
 
@@ -564,6 +581,15 @@ impl DqnConfig {
         if let Some(p) = &self.per {
             p.check().map_err(AlgoError::Invalid)?;
         }
+        if let Some(m) = &self.munchausen {
+            m.check().map_err(AlgoError::Invalid)?;
+            if self.double {
+                return Err(AlgoError::Invalid(
+                    "DQN: munchausen's target replaces double DQN's: set double=false with it"
+                        .into(),
+                ));
+            }
+        }
         if let Some(r) = &self.radial {
             let unit = |x: f64| (0.0..=1.0).contains(&x);
             if !unit(r.kappa as f64)
@@ -681,13 +707,11 @@ fn shard_td(
     } else {
         q2t.clone()
     };
-    q_net.forward_tape(&sh.s, n, &mut sh.tape);
-    let q = combine(sh.tape.output(), a, cfg.dueling);
+    let (q, targets) = online_and_targets(sh, (q_net, target), n, cfg, a, (&q2t, &q2o));
     let (mut dq, mut loss, mut tds) = (vec![0f32; n * a], 0f32, Vec::with_capacity(n));
     for (k, (&i, r)) in idx.iter().zip(rows).enumerate() {
-        let next = argmax(&q2o[k * a..(k + 1) * a]);
         let (ret, disc, _) = mb.windows[r];
-        let y = ret + disc * q2t[k * a + next];
+        let y = ret + targets.bonus(k, rb.actions[i]) + disc * targets.next_value(k);
         let d = q[k * a + rb.actions[i]] - y;
         let huber = if d.abs() <= 1.0 {
             0.5 * d * d
@@ -701,6 +725,69 @@ fn shard_td(
     let dout = uncombine(&dq, a, cfg.dueling);
     q_net.backward(&sh.tape, &dout, Some(grads), false);
     (loss, tds, q)
+}
+
+/// What a shard's targets bootstrap from, row by row: double DQN's (or plain DQN's) Q′(s′, a′),
+/// or Munchausen's soft value of s′ and bonus on (s, a) ([`super::munchausen`]).
+enum Targets<'a> {
+    Greedy {
+        a: usize,
+        q2t: &'a [f32],
+        q2o: &'a [f32],
+    },
+    Munchausen {
+        m: &'a MunchausenConfig,
+        a: usize,
+        q2t: &'a [f32],
+        /// Q′(s, ·), the target network's values of the rows' own observations.
+        qt: Vec<f32>,
+    },
+}
+
+impl Targets<'_> {
+    /// Row `k`'s bootstrap value: Q′(s′, argmax of `q2o`), or Munchausen's V′_τ(s′).
+    fn next_value(&self, k: usize) -> f32 {
+        match self {
+            Targets::Greedy { a, q2t, q2o } => {
+                let row = k * a..(k + 1) * a;
+                q2t[row.start + argmax(&q2o[row])]
+            }
+            Targets::Munchausen { m, a, q2t, .. } => m.soft_value(&q2t[k * a..(k + 1) * a]),
+        }
+    }
+    /// Row `k`'s reward bonus for its action `act`: 0, or Munchausen's α·clip(τ ln π′(a|s)).
+    fn bonus(&self, k: usize, act: usize) -> f32 {
+        match self {
+            Targets::Greedy { .. } => 0.0,
+            Targets::Munchausen { m, a, qt, .. } => m.bonus(&qt[k * a..(k + 1) * a], act),
+        }
+    }
+}
+
+/// The online pass on the shard's s (on `sh.tape`, for the backward pass) and its Q rows, with
+/// the targets' inputs. Munchausen needs Q′(s, ·) too: the target network passes s first and the
+/// online network reuses that pass's im2col ([`ConvNet::forward_tape_again`]).
+fn online_and_targets<'a>(
+    sh: &mut Shard,
+    (q_net, target): (&ConvNet, &ConvNet),
+    n: usize,
+    cfg: &'a DqnConfig,
+    a: usize,
+    (q2t, q2o): (&'a [f32], &'a [f32]),
+) -> (Vec<f32>, Targets<'a>) {
+    let targets = match &cfg.munchausen {
+        Some(m) => {
+            target.forward_tape(&sh.s, n, &mut sh.tape);
+            let qt = combine(sh.tape.output(), a, cfg.dueling);
+            q_net.forward_tape_again(&mut sh.tape);
+            Targets::Munchausen { m, a, q2t, qt }
+        }
+        None => {
+            q_net.forward_tape(&sh.s, n, &mut sh.tape);
+            Targets::Greedy { a, q2t, q2o }
+        }
+    };
+    (combine(sh.tape.output(), a, cfg.dueling), targets)
 }
 
 /// [`shard_td`] on every shard of the learner, shard k > 0 on the learner's pool (with subnormals
@@ -1563,6 +1650,48 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    /// Munchausen DQN learns the bandit too; it is refused beside double DQN, whose target it
+    /// replaces, and with a temperature of 0.
+    #[test]
+    fn munchausen_dqn_learns_the_bandit_and_refuses_double() {
+        let cfg = DqnConfig {
+            munchausen: Some(MunchausenConfig::default()),
+            double: false,
+            ..bandit_config(3000)
+        };
+        let p = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
+        let plain = train(&mut Lights::new(), &bandit_config(3000), &mut |_| {}).unwrap();
+        assert_ne!(
+            p.net.params().collect::<Vec<_>>(),
+            plain.net.params().collect::<Vec<_>>()
+        );
+        for good in 0..2 {
+            let obs = Obs::Image(Image {
+                height: 1,
+                width: 2,
+                channels: 1,
+                data: lit(good).iter().map(|&v| (v * 255.0) as u8).collect(),
+            });
+            assert_eq!(p.act(&obs).unwrap(), good);
+        }
+        let double = DqnConfig {
+            double: true,
+            ..cfg.clone()
+        };
+        let Err(err) = train(&mut Lights::new(), &double, &mut |_| {}) else {
+            panic!("Munchausen beside double DQN was accepted");
+        };
+        assert!(err.to_string().contains("double=false"), "{err}");
+        let cold = DqnConfig {
+            munchausen: Some(MunchausenConfig {
+                tau: 0.0,
+                ..Default::default()
+            }),
+            ..cfg
+        };
+        assert!(cold.validate().is_err());
     }
 
     /// A run interrupted after three checkpoints and started again ends with the network and

@@ -12,6 +12,7 @@
 //! - [`td3_bc`]: TD3+BC for offline learning (Fujimoto & Gu 2021);
 //! - [`dqn`]: DQN (dueling, double) on frames with RADIAL-DQN's robust loss as a setting;
 //! - [`prioritized_replay`]: prioritized replay's sum tree and importance weights (DQN's `per`);
+//! - [`munchausen`]: Munchausen DQN's target (DQN's `munchausen`);
 //! - [`dqn_checkpoint`]: DQN's bit-exact resume (its state file, networks and the replay of its
 //!   recorded actions), on `train_checkpoint`'s layout;
 //! - [`pixel_attack`]: the PGD attack on a Q-network's greedy action and the attacked return;
@@ -30,6 +31,7 @@ pub mod behaviour_cloning;
 pub mod dqn;
 pub mod dqn_checkpoint;
 pub mod ez_greedy;
+pub mod munchausen;
 pub mod pixel_attack;
 pub mod ppo;
 pub mod ppo_hooks;
