@@ -300,7 +300,8 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// on the eleventh session's machine). Since the thirteenth session the hidden layer is 256 wide:
 /// 1.3× the time per step, ahead at every 100k steps on seeds 1 and 2 (seed 1: +7.0 over
 /// 500–600k steps against −0.2), and 1.2M steps in 30.6 and 28.0 minutes on both cores gave
-/// +14.0 and +12.4 greedy over 10 games, +10.8 and +11.3 over 40 (seeds 1 and 2). On Pong its
+/// +14.0 and +12.4 greedy over 10 games, +10.8 and +11.3 over 40 (seeds 1 and 2); Munchausen DQN's
+/// target in place of double DQN's gave +12.05 and +6.9 over 40 on the same seeds. On Pong its
 /// pipeline ([`pipeline`]) also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
