@@ -15,8 +15,8 @@
 //! - the target network Q′ is copied from Q every `target_update` steps;
 //! - `n_step` returns (Sutton 1988; Rainbow's multi-step target): y = Σ_{k<n} γ^k r_{t+k} +
 //!   γ^n (1 − d) Q′(s_{t+n}, a′), the window cut at an episode's end;
-//! - `munchausen` (Vieillard et al. 2020, [`super::munchausen`]): y = r + α·clip(τ ln π′(a|s), l₀, 0)
-//!   + γ (1 − d) Σ π′(a′|s′)(Q′(s′, a′) − τ ln π′(a′|s′)) with π′ = softmax(Q′/τ), in place of
+//! - `munchausen` (Vieillard et al. 2020, [`super::munchausen`]): y = r + α·clip(τ ln π′(a|s), l₀, 0) +
+//!   γ (1 − d) Σ π′(a′|s′)(Q′(s′, a′) − τ ln π′(a′|s′)) with π′ = softmax(Q′/τ), in place of
 //!   double DQN's target;
 //! - `dueling` (Wang et al. 2016): the network's last layer has 1 + |A| outputs (V, A) and
 //!   Q = V + A − mean(A);

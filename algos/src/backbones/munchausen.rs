@@ -8,9 +8,9 @@
 //! already prefers are reinforced; the paper shows it is an implicit KL regularisation between
 //! successive policies and that it widens the action gap. The second term is the entropy-soft
 //! value of s′ (soft DQN). With `n_step` returns the bonus is that of the window's first action and
-//! the soft value that of its last state: y = Σ_{k<n} γ^k r_{t+k} + α·clip(τ ln π′(a_t|s_t), l₀, 0)
-//! + γ^n (1 − d) V′_τ(s_{t+n}) (the paper's M-DQN is one-step; its M-IQN keeps Dopamine's
-//! IQN settings).
+//! the soft value that of its last state: y = Σ_{k<n} γ^k r_{t+k} + α·clip(τ ln π′(a_t|s_t), l₀, 0) +
+//! γ^n (1 − d) V′_τ(s_{t+n}). The paper's M-DQN is one-step; this n-step form is our choice, to
+//! keep the preset's 3-step returns.
 use serde::{Deserialize, Serialize};
 
 /// Munchausen's settings; the defaults are the paper's Atari ones (its Table 2).
