@@ -301,7 +301,9 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// 1.3× the time per step, ahead at every 100k steps on seeds 1 and 2 (seed 1: +7.0 over
 /// 500–600k steps against −0.2), and 1.2M steps in 30.6 and 28.0 minutes on both cores gave
 /// +14.0 and +12.4 greedy over 10 games, +10.8 and +11.3 over 40 (seeds 1 and 2); Munchausen DQN's
-/// target in place of double DQN's gave +12.05 and +6.9 over 40 on the same seeds. On Pong its
+/// target in place of double DQN's gave +12.05 and +6.9 over 40 on the same seeds. Since the
+/// fourteenth session the rate decays on from 1e-5 to 1e-6 at the last step instead of being held
+/// (`learning_rate_final`): +12.2 and +12.0 over 40 games on seeds 1 and 2, every game won. On Pong its
 /// pipeline ([`pipeline`]) also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
@@ -318,6 +320,7 @@ fn small_preset(cfg: &mut DqnConfig) {
     cfg.per = Some(PerConfig::default());
     cfg.learning_rate_end = Some(1e-5);
     cfg.learning_rate_decay_steps = Some(490_000);
+    cfg.learning_rate_final = Some(1e-6);
     cfg.batch_size = 16;
     cfg.update_threads = 2;
     cfg.eps_fraction = (100_000.0 / cfg.total_steps.max(1) as f64).min(1.0);
@@ -657,13 +660,14 @@ mod tests {
         let cfg = cfg_of(&small).unwrap();
         let run = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/docs/results/dqn/pong-preset-h256-2t-s1-1200k/config.json"
+            "/docs/results/dqn/pong-preset-h256-final1e-6-2t-s1-1200k/config.json"
         ))
         .unwrap();
         let run: serde_json::Value = serde_json::from_str(&run).unwrap();
         let want: DqnConfig = serde_json::from_value(run["dqn"].clone()).unwrap();
         assert_eq!(cfg.eps_fraction, 100_000.0 / 1_200_000.0);
         assert_eq!(cfg.learning_rate_at(500_000), 1e-5);
+        assert_eq!(cfg.learning_rate_at(1_200_000), 1e-6);
         assert_eq!((cfg.buffer_size, cfg.update_threads), (50_000, 2));
         assert_eq!(cfg.hidden, vec![256]);
         assert_eq!(DqnConfig { seed: 1, ..cfg }, want);

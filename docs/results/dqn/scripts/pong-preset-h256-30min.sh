@@ -4,6 +4,8 @@
 # of 2026-12-24), seed ${SEED:-1} (issue 15), with any further `train` arguments given after NAME, e.g. the
 # fourteenth session's Munchausen run:
 #   NAME=munchausen SEED=1 ./pong-preset-h256-30min.sh --dqn 'munchausen={}' --dqn double=false
+# Since the fourteenth session the preset decays Adam's rate on to 1e-6 (the runs `pong-preset-h256-final1e-6-*`);
+# add `--dqn learning_rate_final=null` to rerun the thirteenth session's `pong-preset-h256-*` runs.
 # Resumable: run again with the same NAME, SEED, STEPS and arguments.
 S=${SEED:-1}
 N=${STEPS:-1200000}
