@@ -701,13 +701,13 @@ fn shard_td(
     );
     target.forward_tape(&sh.s2, n, &mut sh.tape_next);
     let q2t = combine(sh.tape_next.output(), a, cfg.dueling);
-    let q2o = if cfg.double {
+    // Without double DQN, Q′ picks its own next action: no copy of its rows.
+    let q2o = cfg.double.then(|| {
         q_net.forward_tape_again(&mut sh.tape_next);
         combine(sh.tape_next.output(), a, cfg.dueling)
-    } else {
-        q2t.clone()
-    };
-    let (q, targets) = online_and_targets(sh, (q_net, target), n, cfg, a, (&q2t, &q2o));
+    });
+    let q2o = q2o.as_deref().unwrap_or(&q2t);
+    let (q, targets) = online_and_targets(sh, (q_net, target), n, cfg, a, (&q2t, q2o));
     let (mut dq, mut loss, mut tds) = (vec![0f32; n * a], 0f32, Vec::with_capacity(n));
     for (k, (&i, r)) in idx.iter().zip(rows).enumerate() {
         let (ret, disc, _) = mb.windows[r];
