@@ -13,7 +13,6 @@ use super::train_cmd::TrainArgs;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use serl_algos::backbones::dqn::{self, DqnConfig, DqnPolicy, RadialConfig};
-use serl_algos::backbones::munchausen::MunchausenConfig;
 use serl_algos::backbones::pixel_attack::{self, PgdAttack};
 use serl_algos::backbones::prioritized_replay::PerConfig;
 use serl_algos::backbones::train_checkpoint::{self, TrainCheckpoint};
@@ -263,22 +262,12 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
         _ => {}
     }
     let mut v = serde_json::to_value(&cfg)?;
-    // Every setting's key, those left out of the JSON while unset included.
-    let all = serde_json::to_value(DqnConfig {
-        munchausen: Some(MunchausenConfig::default()),
-        ..cfg.clone()
-    })?;
+    let keys = cfg.keys();
     for kv in &a.dqn_sets {
         let Some((k, val)) = kv.split_once('=') else {
             bail!("--dqn `{kv}`: give KEY=VALUE");
         };
-        if all.get(k).is_none() {
-            let keys: Vec<&str> = all
-                .as_object()
-                .into_iter()
-                .flatten()
-                .map(|(k, _)| k.as_str())
-                .collect();
+        if !keys.iter().any(|known| known == k) {
             bail!("--dqn `{k}`: not a DQN setting; known: {}", keys.join(", "));
         }
         v[k] = serde_json::from_str(val).unwrap_or_else(|_| serde_json::Value::String(val.into()));
@@ -589,6 +578,7 @@ pub fn eval(
 mod tests {
     use super::*;
     use clap::Parser;
+    use serl_algos::backbones::munchausen::MunchausenConfig;
 
     #[derive(Parser)]
     struct Cli {

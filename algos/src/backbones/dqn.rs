@@ -525,6 +525,18 @@ impl DqnConfig {
             _ => lerp(self.learning_rate, end, after, span),
         }
     }
+    /// Every setting's key as in the JSON form, those the JSON leaves out while unset
+    /// (`munchausen`) included: what a `KEY=VALUE` override may name.
+    pub fn keys(&self) -> Vec<String> {
+        let all = DqnConfig {
+            munchausen: Some(MunchausenConfig::default()),
+            ..self.clone()
+        };
+        match serde_json::to_value(all) {
+            Ok(serde_json::Value::Object(m)) => m.keys().cloned().collect(),
+            _ => Vec::new(),
+        }
+    }
     /// The settings' own checks (those that need no env), for a caller to run before any work.
     pub fn validate(&self) -> Result<()> {
         if self.batch_size == 0
