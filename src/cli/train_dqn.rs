@@ -517,8 +517,9 @@ pub fn checkpoint_policy(run: &Path, env: &str) -> Result<Option<(DqnPolicy, Pip
             ck.dir.display()
         )
     })?;
-    let actions = net.output_size().saturating_sub(usize::from(cfg.dueling));
-    let policy = DqnPolicy::of_net(net, actions, cfg.dueling, &q)?;
+    let nq = cfg.quantile_count();
+    let actions = (net.output_size() / nq).saturating_sub(usize::from(cfg.dueling));
+    let policy = DqnPolicy::of_net(net, actions, (cfg.dueling, nq), &q)?;
     trained_on(&config, env, run)?;
     let step = train_checkpoint::peek(&ck)
         .and_then(|v| v["steps"].as_u64())
@@ -579,6 +580,7 @@ mod tests {
     use super::*;
     use clap::Parser;
     use serl_algos::backbones::munchausen::MunchausenConfig;
+    use serl_algos::backbones::quantile_regression::QuantileConfig;
 
     #[derive(Parser)]
     struct Cli {
@@ -631,6 +633,29 @@ mod tests {
         assert_eq!(m, Some(MunchausenConfig::default()));
         let bad = cfg_of(&["--env", "pong", "--dqn", "munchausen={}"]).unwrap_err();
         assert!(format!("{bad:#}").contains("double=false"), "{bad:#}");
+    }
+
+    /// `--dqn quantiles={"n":32}` (QR-DQN) is a setting although an unset one is left out of
+    /// the JSON; N = 0 and QR-DQN beside Munchausen are refused with the reason.
+    #[test]
+    fn quantiles_are_a_setting() {
+        let on = ["--env", "pong", "--dqn", r#"quantiles={"n":32}"#];
+        let q = cfg_of(&on).unwrap().quantiles;
+        assert_eq!(q, Some(QuantileConfig { n: 32, kappa: 1.0 }));
+        let zero = cfg_of(&["--env", "pong", "--dqn", r#"quantiles={"n":0}"#]).unwrap_err();
+        assert!(format!("{zero:#}").contains("n in 1..=10000"), "{zero:#}");
+        let both = [
+            "--env",
+            "pong",
+            "--dqn",
+            "quantiles={}",
+            "--dqn",
+            "munchausen={}",
+            "--dqn",
+            "double=false",
+        ];
+        let bad = cfg_of(&both).unwrap_err();
+        assert!(format!("{bad:#}").contains("munchausen"), "{bad:#}");
     }
 
     /// `--dqn-preset small` is the small-network Pong learner of docs/games/README.md (its

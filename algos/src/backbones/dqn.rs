@@ -18,6 +18,9 @@
 //! - `munchausen` (Vieillard et al. 2020, [`super::munchausen`]): y = r + α·clip(τ ln π′(a|s), l₀, 0) +
 //!   γ (1 − d) Σ π′(a′|s′)(Q′(s′, a′) − τ ln π′(a′|s′)) with π′ = softmax(Q′/τ), in place of
 //!   double DQN's target;
+//! - `quantiles` (QR-DQN, Dabney et al. 2018, [`super::quantile_regression`]): the network gives N
+//!   quantiles of the return per action (Q their mean) and learns them with the quantile Huber
+//!   loss against T θ_j = r + γ (1 − d) θ′_j(s′, a′), a′ picked on the means as above;
 //! - `dueling` (Wang et al. 2016): the network's last layer has 1 + |A| outputs (V, A) and
 //!   Q = V + A − mean(A);
 //! - `per`: prioritized replay (Schaul et al. 2016, [`super::prioritized_replay`]): minibatches
@@ -46,6 +49,7 @@ use super::dqn_checkpoint::{self, DqnSaved, RowBits};
 use super::ez_greedy::{self, Explorer, Running};
 use super::munchausen::MunchausenConfig;
 use super::prioritized_replay::{PerConfig, Priorities};
+use super::quantile_regression::{self as qr, QuantileConfig};
 use super::train_checkpoint::{RngState, TrainCheckpoint};
 use crate::error::{AlgoError, Result};
 use crate::nn::conv::{ConvNet, ConvSpec, ConvTape, IbpTape};
@@ -120,6 +124,10 @@ pub struct DqnConfig {
     /// the run folders written before it existed still resume.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub munchausen: Option<MunchausenConfig>,
+    /// QR-DQN's quantiles and loss ([`super::quantile_regression`]; None: one Q value per action
+    /// and the Huber TD loss). Left out of the JSON when unset, as `munchausen`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quantiles: Option<QuantileConfig>,
     /// Prioritized replay ([`super::prioritized_replay`]; None: uniform draws).
     pub per: Option<PerConfig>,
     /// Threads of an update: the minibatch is cut into this many shards, each passed forward
@@ -166,6 +174,7 @@ impl Default for DqnConfig {
             n_step: 1,
             radial: None,
             munchausen: None,
+            quantiles: None,
             per: None,
             update_threads: 1,
             seed: 0,
@@ -220,13 +229,14 @@ pub struct DqnPolicy {
     pub net: ConvNet,
     pub actions: usize,
     pub dueling: bool,
+    /// Quantiles per action (QR-DQN; 1: one Q value per action).
+    pub quantiles: usize,
 }
 
 impl DqnPolicy {
     /// Q(s, ·) of `rows` observations (bytes / 255).
     pub fn q_values(&self, x: &[f32], rows: usize) -> Vec<f32> {
-        let out = self.net.forward(x, rows);
-        combine(&out, self.actions, self.dueling)
+        self.q_of(&self.net.forward(x, rows))
     }
     /// The greedy action on an image observation.
     pub fn act(&self, obs: &Obs) -> Result<usize> {
@@ -240,19 +250,25 @@ impl DqnPolicy {
         }
         Ok(argmax(&self.q_values(&x, 1)))
     }
-    /// Q from the network's output rows (the dueling combine when dueling).
+    /// Q from the network's output rows (the dueling combine when dueling, the quantiles' mean
+    /// with quantiles).
     pub fn q_of(&self, out: &[f32]) -> Vec<f32> {
-        combine(out, self.actions, self.dueling)
+        q_from_output(out, self.actions, self.dueling, self.quantiles)
     }
     /// ∂L/∂output from ∂L/∂Q.
     pub fn q_grad_to_output(&self, dq: &[f32]) -> Vec<f32> {
-        uncombine(dq, self.actions, self.dueling)
+        if self.quantiles == 1 {
+            return uncombine(dq, self.actions, self.dueling);
+        }
+        let dz = qr::spread(dq, self.quantiles, self.actions);
+        uncombine(&dz, self.actions, self.dueling)
     }
     /// Writes the Q-network to `dir` (net.json, weights.bin) with `meta` beside the actions.
     pub fn save(&self, dir: &std::path::Path, mut meta: serde_json::Value) -> Result<()> {
         meta["algo"] = "dqn".into();
         meta["actions"] = self.actions.into();
         meta["dueling"] = self.dueling.into();
+        meta["quantiles"] = self.quantiles.into();
         self.net.save(dir, meta)
     }
     /// Reads a policy [`DqnPolicy::save`] wrote, with its meta.
@@ -260,22 +276,26 @@ impl DqnPolicy {
         let (net, meta) = ConvNet::load(dir)?;
         let actions = meta["actions"].as_u64().unwrap_or(0) as usize;
         let dueling = meta["dueling"].as_bool().unwrap_or(false);
-        Ok((Self::of_net(net, actions, dueling, dir)?, meta))
+        // Policies saved before QR-DQN have no `quantiles`: one value per action.
+        let quantiles = meta["quantiles"].as_u64().unwrap_or(1) as usize;
+        Ok((Self::of_net(net, actions, (dueling, quantiles), dir)?, meta))
     }
     /// The policy of a Q-network read from `dir` (a training checkpoint's, say): `actions`
-    /// outputs, one more (V) when `dueling`; other output counts are refused.
+    /// outputs, one more (V) when `dueling`, `quantiles` times over; other output counts are
+    /// refused.
     pub fn of_net(
         net: ConvNet,
         actions: usize,
-        dueling: bool,
+        (dueling, quantiles): (bool, usize),
         dir: &std::path::Path,
     ) -> Result<DqnPolicy> {
-        let want = if dueling { actions + 1 } else { actions };
-        if actions == 0 || net.output_size() != want {
+        let want = quantiles * (actions + usize::from(dueling));
+        if actions == 0 || quantiles == 0 || net.output_size() != want {
             return Err(AlgoError::Checkpoint {
                 path: dir.display().to_string(),
                 message: format!(
-                    "{actions} actions (dueling {dueling}) do not match the network's {} outputs",
+                    "{actions} actions (dueling {dueling}, {quantiles} quantiles) do not match \
+                     the network's {} outputs",
                     net.output_size()
                 ),
             });
@@ -284,6 +304,7 @@ impl DqnPolicy {
             net,
             actions,
             dueling,
+            quantiles,
         })
     }
 }
@@ -312,6 +333,16 @@ fn combine(out: &[f32], a: usize, dueling: bool) -> Vec<f32> {
             row[1..].iter().map(move |adv| row[0] + adv - mean)
         })
         .collect()
+}
+
+/// Q from the network's output rows: [`combine`], then with `quantiles` > 1 the quantiles'
+/// mean (the output holds each quantile's row in turn).
+fn q_from_output(out: &[f32], a: usize, dueling: bool, quantiles: usize) -> Vec<f32> {
+    let q = combine(out, a, dueling);
+    if quantiles == 1 {
+        return q;
+    }
+    qr::means(&q, quantiles, a)
 }
 
 /// ∂L/∂output from ∂L/∂Q (the transpose of [`combine`]).
@@ -525,11 +556,16 @@ impl DqnConfig {
             _ => lerp(self.learning_rate, end, after, span),
         }
     }
+    /// Quantiles per action: `quantiles`' N, or 1 (one Q value).
+    pub fn quantile_count(&self) -> usize {
+        self.quantiles.as_ref().map_or(1, |q| q.n)
+    }
     /// Every setting's key as in the JSON form, those the JSON leaves out while unset
-    /// (`munchausen`) included: what a `KEY=VALUE` override may name.
+    /// (`munchausen`, `quantiles`) included: what a `KEY=VALUE` override may name.
     pub fn keys(&self) -> Vec<String> {
         let all = DqnConfig {
             munchausen: Some(MunchausenConfig::default()),
+            quantiles: Some(QuantileConfig::default()),
             ..self.clone()
         };
         match serde_json::to_value(all) {
@@ -599,6 +635,14 @@ impl DqnConfig {
                 return Err(AlgoError::Invalid(
                     "DQN: munchausen's target replaces double DQN's: set double=false with it"
                         .into(),
+                ));
+            }
+        }
+        if let Some(q) = &self.quantiles {
+            q.check().map_err(AlgoError::Invalid)?;
+            if self.munchausen.is_some() || self.radial.is_some() {
+                return Err(AlgoError::Invalid(
+                    "DQN: quantiles (QR-DQN) go with neither munchausen nor radial".into(),
                 ));
             }
         }
@@ -720,9 +764,33 @@ fn shard_td(
     });
     let q2o = q2o.as_deref().unwrap_or(&q2t);
     let (q, targets) = online_and_targets(sh, (q_net, target), n, cfg, a, (&q2t, q2o));
+    let scale = (rb, mb, (kappa, bs as f32));
+    let (dq, loss, tds) = match &cfg.quantiles {
+        Some(qc) => quantile_losses(qc, &q, (&q2t, q2o), scale, rows, a),
+        None => td_losses(&q, &targets, scale, rows, a),
+    };
+    let dout = uncombine(&dq, a, cfg.dueling);
+    q_net.backward(&sh.tape, &dout, Some(grads), false);
+    (loss, tds, q)
+}
+
+/// A shard's losses' inputs: the buffer, the minibatch, and the gradient's scale κ / (batch size),
+/// as (κ, batch size).
+type LossScale<'a> = (&'a Replay, &'a Minibatch, (f32, f32));
+
+/// DQN's weighted Huber losses (δ = 1) on the minibatch rows `rows` with Q rows `q`: ∂L/∂Q (×
+/// the scale), Σ w·Huber and the TD errors.
+fn td_losses(
+    q: &[f32],
+    targets: &Targets,
+    (rb, mb, (kappa, bs)): LossScale,
+    rows: std::ops::Range<usize>,
+    a: usize,
+) -> (Vec<f32>, f32, Vec<f32>) {
+    let n = rows.len();
     let (mut dq, mut loss, mut tds) = (vec![0f32; n * a], 0f32, Vec::with_capacity(n));
-    for (k, (&i, r)) in idx.iter().zip(rows).enumerate() {
-        let (ret, disc, _) = mb.windows[r];
+    for (k, r) in rows.enumerate() {
+        let (i, (ret, disc, _)) = (mb.idx[r], mb.windows[r]);
         let y = ret + targets.bonus(k, rb.actions[i]) + disc * targets.next_value(k);
         let d = q[k * a + rb.actions[i]] - y;
         let huber = if d.abs() <= 1.0 {
@@ -731,12 +799,43 @@ fn shard_td(
             d.abs() - 0.5
         };
         loss += mb.weights[r] * huber;
-        dq[k * a + rb.actions[i]] = kappa * mb.weights[r] * d.clamp(-1.0, 1.0) / bs as f32;
+        dq[k * a + rb.actions[i]] = kappa * mb.weights[r] * d.clamp(-1.0, 1.0) / bs;
         tds.push(d);
     }
-    let dout = uncombine(&dq, a, cfg.dueling);
-    q_net.backward(&sh.tape, &dout, Some(grads), false);
-    (loss, tds, q)
+    (dq, loss, tds)
+}
+
+/// QR-DQN's weighted quantile Huber losses on the minibatch rows `rows`
+/// ([`super::quantile_regression`]), from the per-quantile rows (`[rows, N, a]`) of the online
+/// pass on s (`z`), the target pass on s′ (`z2t`) and the pass that picks a′ (`z2o`, on the
+/// quantiles' means): ∂L/∂z (× the scale), Σ w·L, and each row's L as its priority.
+fn quantile_losses(
+    qc: &QuantileConfig,
+    z: &[f32],
+    (z2t, z2o): (&[f32], &[f32]),
+    (rb, mb, (kappa, bs)): LossScale,
+    rows: std::ops::Range<usize>,
+    a: usize,
+) -> (Vec<f32>, f32, Vec<f32>) {
+    let nq = qc.n;
+    let pick = qr::means(z2o, nq, a);
+    let (mut dz, mut loss, mut tds) = (vec![0f32; z.len()], 0f32, Vec::with_capacity(rows.len()));
+    let (mut theta, mut target, mut grad) = (vec![0f32; nq], vec![0f32; nq], vec![0f32; nq]);
+    for (k, r) in rows.enumerate() {
+        let (act, (ret, disc, _)) = (rb.actions[mb.idx[r]], mb.windows[r]);
+        let next = argmax(&pick[k * a..(k + 1) * a]);
+        for j in 0..nq {
+            theta[j] = z[(k * nq + j) * a + act];
+            target[j] = ret + disc * z2t[(k * nq + j) * a + next];
+        }
+        let l = qc.loss_and_grad(&theta, &target, &mut grad);
+        loss += mb.weights[r] * l;
+        for (j, g) in grad.iter().enumerate() {
+            dz[(k * nq + j) * a + act] = kappa * mb.weights[r] * g / bs;
+        }
+        tds.push(l);
+    }
+    (dz, loss, tds)
 }
 
 /// What a shard's targets bootstrap from, row by row: double DQN's (or plain DQN's) Q′(s′, a′),
@@ -1196,7 +1295,7 @@ fn train_loop(
     let dim = shape.0 * shape.1 * shape.2;
     let _ftz = dense::FlushSubnormals::new();
     let mut rng = ChaCha12Rng::seed_from_u64(cfg.seed);
-    let outputs = if cfg.dueling { a + 1 } else { a };
+    let outputs = cfg.quantile_count() * (a + usize::from(cfg.dueling));
     let q = ConvNet::new(shape, &cfg.conv, &cfg.hidden, outputs, rng.random())?;
     let mut l = Learner::new(q, cfg.update_threads);
     let mut rb = Replay::new(dim, cfg.buffer_size, cfg.per.as_ref());
@@ -1215,7 +1314,8 @@ fn train_loop(
         let eps = cfg.eps_start + (cfg.eps_end - cfg.eps_start) * (step as f64 / explore).min(1.0);
         let action = explorer.act(eps, &mut rng, || {
             l.q.forward_tape(&scaled(&ep.obs)?, 1, &mut l.tape_act);
-            Ok(argmax(&combine(l.tape_act.output(), a, cfg.dueling)))
+            let out = l.tape_act.output();
+            Ok(argmax(&q_from_output(out, a, cfg.dueling, cfg.quantile_count())))
         })?;
         let ended = env_step(env, &mut rb, &mut ep, action)?;
         if ck.is_some() {
@@ -1266,6 +1366,7 @@ fn train_loop(
         net: l.q,
         actions: a,
         dueling: cfg.dueling,
+        quantiles: cfg.quantile_count(),
     })
 }
 
@@ -1704,6 +1805,54 @@ mod tests {
             ..cfg
         };
         assert!(cold.validate().is_err());
+    }
+
+    /// QR-DQN (dueling, double, N = 8) learns the bandit; its policy keeps its quantiles through
+    /// a save and acts on their mean; beside Munchausen or RADIAL, and with N = 0, it is refused.
+    #[test]
+    fn qr_dqn_learns_the_bandit_and_saves_its_quantiles() {
+        let cfg = DqnConfig {
+            quantiles: Some(QuantileConfig { n: 8, kappa: 1.0 }),
+            ..bandit_config(3000)
+        };
+        let p = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
+        let plain = train(&mut Lights::new(), &bandit_config(3000), &mut |_| {}).unwrap();
+        assert_eq!((p.quantiles, p.net.output_size()), (8, 8 * 3));
+        let dir = std::env::temp_dir().join(format!("qr-dqn-{}", std::process::id()));
+        p.save(&dir, serde_json::json!({})).unwrap();
+        let (back, _) = DqnPolicy::load(&dir).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        for good in 0..2 {
+            let x = lit(good);
+            let obs = Obs::Image(Image {
+                height: 1,
+                width: 2,
+                channels: 1,
+                data: x.iter().map(|&v| (v * 255.0) as u8).collect(),
+            });
+            assert_eq!(p.act(&obs).unwrap(), good);
+            assert_eq!(back.act(&obs).unwrap(), good);
+            // The returns are deterministic: the quantiles' mean learns plain DQN's Q.
+            let (q, want) = (back.q_values(&x, 1), plain.q_values(&x, 1));
+            assert!((q[good] - want[good]).abs() < 0.2, "{q:?} vs {want:?}");
+        }
+        for bad in [
+            DqnConfig {
+                munchausen: Some(MunchausenConfig::default()),
+                double: false,
+                ..cfg.clone()
+            },
+            DqnConfig {
+                radial: Some(RadialConfig::default()),
+                ..cfg.clone()
+            },
+            DqnConfig {
+                quantiles: Some(QuantileConfig { n: 0, kappa: 1.0 }),
+                ..cfg.clone()
+            },
+        ] {
+            assert!(bad.validate().is_err(), "{bad:?}");
+        }
     }
 
     /// A run interrupted after three checkpoints and started again ends with the network and

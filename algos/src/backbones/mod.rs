@@ -13,6 +13,7 @@
 //! - [`dqn`]: DQN (dueling, double) on frames with RADIAL-DQN's robust loss as a setting;
 //! - [`prioritized_replay`]: prioritized replay's sum tree and importance weights (DQN's `per`);
 //! - [`munchausen`]: Munchausen DQN's target (DQN's `munchausen`);
+//! - [`quantile_regression`]: QR-DQN's quantile Huber loss (DQN's `quantiles`);
 //! - [`dqn_checkpoint`]: DQN's bit-exact resume (its state file, networks and the replay of its
 //!   recorded actions), on `train_checkpoint`'s layout;
 //! - [`pixel_attack`]: the PGD attack on a Q-network's greedy action and the attacked return;
@@ -38,6 +39,7 @@ pub mod ppo_hooks;
 pub mod ppo_log;
 pub mod ppo_loss;
 pub mod prioritized_replay;
+pub mod quantile_regression;
 pub mod td3_bc;
 pub mod train_checkpoint;
 pub mod wocar_ppo;

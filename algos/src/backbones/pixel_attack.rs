@@ -107,6 +107,7 @@ mod tests {
             net,
             actions: 3,
             dueling: true,
+            quantiles: 1,
         };
         let x: Vec<f32> = (0..36).map(|i| (i as f32 * 0.37).sin().abs()).collect();
         let q = p.q_values(&x, 1);
