@@ -10,8 +10,11 @@
 //! - `policy DIR`: a saved DQN policy, greedy and with ε = 0.01 and 0.05 random actions.
 //!
 //! ```text
-//! cargo run --release --example pong_obs_ceiling -- GAMES [POLICY_DIR]
+//! cargo run --release --example pong_obs_ceiling -- GAMES [POLICY_DIR] [--screen N] [--screen-width W]
 //! ```
+//!
+//! `--screen N` gives the rule N × N frames instead of 42 × 42, `--screen-width W` N rows × W
+//! columns (the policy keeps its own).
 use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use serl_bench::cli::train_dqn::{PONG_COURT, Pipeline, load_policy, stack_on};
@@ -111,11 +114,23 @@ fn report(
 }
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
+    let mut args: Vec<String> = std::env::args().collect();
+    let mut flag = |name: &str| -> anyhow::Result<Option<usize>> {
+        let Some(k) = args.iter().position(|a| a == name) else {
+            return Ok(None);
+        };
+        let v = args.get(k + 1).with_context(|| format!("{name} N"))?.parse();
+        args.drain(k..k + 2);
+        Ok(Some(v.with_context(|| format!("{name} N"))?))
+    };
+    let screen = flag("--screen")?.unwrap_or(Pipeline::DEFAULT.screen);
+    let screen_width = flag("--screen-width")?;
     let games: u64 = args.get(1).map_or(Ok(5), |g| g.parse()).context("GAMES")?;
     // `train --dqn-preset small`'s frames on Pong (the court, all six actions), rewards unclipped.
     let court = Pipeline {
         crop: Some(PONG_COURT),
+        screen,
+        screen_width,
         ..Pipeline::DEFAULT
     };
     report(

@@ -33,9 +33,14 @@ pub struct TrainArgs {
     /// Episodes of the final deterministic evaluation.
     #[arg(long, default_value_t = 10)]
     pub eval_episodes: usize,
-    /// DQN: the side of the square grey frame the agent sees (AtariPreprocessing's screen_size).
+    /// DQN: the side of the square grey frame the agent sees (AtariPreprocessing's screen_size),
+    /// its height with --screen-width.
     #[arg(long, default_value_t = super::train_dqn::DEFAULT_SCREEN)]
     pub screen: usize,
+    /// DQN: the frame's width when it is not square: --screen rows × this many columns
+    /// (Gymnasium's screen_size=(width, height)); --screen if unset.
+    #[arg(long)]
+    pub screen_width: Option<usize>,
     /// DQN: frames stacked into one observation.
     #[arg(long, default_value_t = super::train_dqn::DEFAULT_STACK)]
     pub stack: usize,
@@ -49,7 +54,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub actions: Option<String>,
     /// DQN: `radial` takes RADIAL-DQN's observation and actions (one 84×84 frame, no stack; the
-    /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--stack;
+    /// first 4 actions of Pong, 6 of Bank Heist and Road Runner), overriding --screen/--screen-width/--stack;
     /// `small` the best measured Pong learner (a smaller network at one update per step on two
     /// threads, a 50k buffer, 3-step returns, prioritized replay, on Pong the court alone and no
     /// FIRE twins: --crop 34,0,160,160 --actions 0,2,3; docs/games/README.md).

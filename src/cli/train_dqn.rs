@@ -36,6 +36,7 @@ fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
     match a.dqn_preset.as_deref() {
         None | Some("small") => Ok(Pipeline {
             screen: a.screen,
+            screen_width: a.screen_width,
             stack: a.stack,
             actions: match a.actions.as_deref() {
                 Some(k) => Some(Kept::parse(k)?),
@@ -54,6 +55,7 @@ fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
         }
         Some("radial") => Ok(Pipeline {
             screen: 84,
+            screen_width: None,
             stack: 1,
             actions: radial_actions(id).map(Kept::first),
             crop: None,
@@ -111,11 +113,13 @@ fn stack(env: &EnvArgs, pipe: Pipeline, clip: bool) -> Result<Box<dyn Env>> {
     stack_on(make_with(&env.env, &parse_kwargs(&env.set)?)?, pipe, clip)
 }
 
-/// What a DQN policy sees of a game: frames cropped (None: whole), resized to `screen`²,
-/// `stack` of them stacked, the `actions` kept (None: all).
+/// What a DQN policy sees of a game: frames cropped (None: whole), resized to `screen`²
+/// (`screen` rows × `screen_width` columns when that is set), `stack` of them stacked, the
+/// `actions` kept (None: all).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pipeline {
     pub screen: usize,
+    pub screen_width: Option<usize>,
     pub stack: usize,
     pub actions: Option<Kept>,
     pub crop: Option<Crop>,
@@ -185,15 +189,19 @@ impl Pipeline {
     /// `train`'s defaults: the whole frame at [`DEFAULT_SCREEN`]², [`DEFAULT_STACK`] deep.
     pub const DEFAULT: Self = Self {
         screen: DEFAULT_SCREEN,
+        screen_width: None,
         stack: DEFAULT_STACK,
         actions: None,
         crop: None,
     };
 
-    /// The keys config.json and the policy's meta record (`crop` only when there is one, so
-    /// the runs from before `--crop` keep their config).
+    /// The keys config.json and the policy's meta record (`crop` and `screen_width` only when
+    /// set, so the runs from before them keep their config).
     fn record(&self, into: &mut serde_json::Value) {
         into["screen"] = self.screen.into();
+        if let Some(w) = self.screen_width {
+            into["screen_width"] = w.into();
+        }
         into["stack"] = self.stack.into();
         into["kept_actions"] = self.actions.map_or(serde_json::Value::Null, Kept::to_json);
         if let Some(c) = self.crop {
@@ -211,6 +219,7 @@ impl Pipeline {
         };
         Ok(Self {
             screen: n("screen")?,
+            screen_width: meta.get("screen_width").map(|_| n("screen_width")).transpose()?,
             stack: n("stack")?,
             actions: Kept::from_json(&meta["kept_actions"])?,
             crop: match meta.get("crop") {
@@ -229,6 +238,7 @@ pub fn stack_on(env: Box<dyn Env>, pipe: Pipeline, clip: bool) -> Result<Box<dyn
     };
     let cfg = AtariConfig {
         screen_size: pipe.screen,
+        screen_width: pipe.screen_width,
         crop: pipe.crop,
         ..AtariConfig::default()
     };

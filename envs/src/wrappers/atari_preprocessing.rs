@@ -9,7 +9,9 @@
 //!   is not captured, as in Gymnasium);
 //! - grey-scale (ITU-R 601 luma, (299 R + 587 G + 114 B) / 1000 rounded — the ALE reads grey from
 //!   its palette instead) and a resize to `screen_size`² by area averaging (cv2's `INTER_AREA`
-//!   formula: every output pixel the coverage-weighted mean of the input pixels under it);
+//!   formula: every output pixel the coverage-weighted mean of the input pixels under it), or to
+//!   `screen_size` rows × `screen_width` columns when that is set (Gymnasium's
+//!   `screen_size=(width, height)`);
 //! - `terminal_on_life_loss`: the episode ends when the info's `lives` drops;
 //! - `crop` (not a Gymnasium option; None by default): a rectangle of the frame kept before the
 //!   resize, as the Pong pipelines of Lapan's *Deep Reinforcement Learning Hands-On* (rows 18–102 of
@@ -26,6 +28,8 @@ pub struct AtariConfig {
     pub noop_max: usize,
     pub frame_skip: usize,
     pub screen_size: usize,
+    /// The frame's width when it is not square (None: `screen_size`).
+    pub screen_width: Option<usize>,
     pub grayscale: bool,
     pub terminal_on_life_loss: bool,
     /// The part of the frame kept before the resize (None: the whole frame).
@@ -65,6 +69,7 @@ impl Default for AtariConfig {
             noop_max: 30,
             frame_skip: 4,
             screen_size: 84,
+            screen_width: None,
             grayscale: true,
             terminal_on_life_loss: false,
             crop: None,
@@ -80,7 +85,7 @@ pub struct AtariPreprocessing<E> {
     /// The last two captured frames (after grey-scale, before the resize).
     buffers: [Option<Image>; 2],
     lives: Option<f64>,
-    /// The resize from the env's frame to `screen_size`², planned once.
+    /// The resize from the env's frame to the screen, planned once.
     resize: AreaResize,
 }
 
@@ -99,9 +104,9 @@ impl<E: Env> AtariPreprocessing<E> {
                 env.observation_space()
             )));
         }
-        if cfg.frame_skip == 0 || cfg.screen_size == 0 {
+        if cfg.frame_skip == 0 || cfg.screen_size == 0 || cfg.screen_width == Some(0) {
             return Err(EnvError::Invalid(format!(
-                "AtariPreprocessing: frame_skip and screen_size must be ≥ 1, got {cfg:?}"
+                "AtariPreprocessing: frame_skip, screen_size and screen_width must be ≥ 1, got {cfg:?}"
             )));
         }
         let (h, w) = (b.shape[0], b.shape[1]);
@@ -121,11 +126,12 @@ impl<E: Env> AtariPreprocessing<E> {
             None => (h, w),
         };
         let c = if cfg.grayscale { 1 } else { b.shape[2] };
-        let resize = AreaResize::new(frame, (cfg.screen_size, cfg.screen_size));
+        let out = (cfg.screen_size, cfg.screen_width.unwrap_or(cfg.screen_size));
+        let resize = AreaResize::new(frame, out);
         let space = Space::Box(BoxSpace::uniform(
             0.0,
             255.0,
-            vec![cfg.screen_size, cfg.screen_size, c],
+            vec![out.0, out.1, c],
             DType::U8,
         ));
         Ok(Self {
@@ -408,6 +414,26 @@ mod tests {
         let frame = frame.as_image().unwrap();
         let want = resize_area(&grey(&court.apply(frame)), 42, 42);
         assert_eq!(obs.as_image().unwrap(), &want);
+        // A frame taller than wide (`screen_width`): 56 rows × 32 columns of the same court.
+        let tall = AtariConfig {
+            screen_size: 56,
+            screen_width: Some(32),
+            ..cfg.clone()
+        };
+        let mut env2 = AtariPreprocessing::new(crate::make("pong").unwrap(), tall.clone()).unwrap();
+        let (obs2, _) = env2.reset(Some(3)).unwrap();
+        let img2 = obs2.as_image().unwrap();
+        assert_eq!((img2.height, img2.width), (56, 32));
+        assert_eq!(img2, &resize_area(&grey(&court.apply(frame)), 56, 32));
+        let Space::Box(b) = env2.observation_space() else {
+            panic!("a box space")
+        };
+        assert_eq!(b.shape, vec![56, 32, 1]);
+        let zero = AtariConfig {
+            screen_width: Some(0),
+            ..tall
+        };
+        assert!(AtariPreprocessing::new(crate::make("pong").unwrap(), zero).is_err());
         // The crop is the rows asked for: row 0 of the crop is row 34 of the frame.
         let k = court.apply(frame);
         assert_eq!(k.data[..160 * 3], frame.data[34 * 160 * 3..35 * 160 * 3]);
