@@ -119,7 +119,10 @@ fn main() -> anyhow::Result<()> {
         let Some(k) = args.iter().position(|a| a == name) else {
             return Ok(None);
         };
-        let v = args.get(k + 1).with_context(|| format!("{name} N"))?.parse();
+        let v = args
+            .get(k + 1)
+            .with_context(|| format!("{name} N"))?
+            .parse();
         args.drain(k..k + 2);
         Ok(Some(v.with_context(|| format!("{name} N"))?))
     };

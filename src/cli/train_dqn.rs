@@ -219,7 +219,10 @@ impl Pipeline {
         };
         Ok(Self {
             screen: n("screen")?,
-            screen_width: meta.get("screen_width").map(|_| n("screen_width")).transpose()?,
+            screen_width: meta
+                .get("screen_width")
+                .map(|_| n("screen_width"))
+                .transpose()?,
             stack: n("stack")?,
             actions: Kept::from_json(&meta["kept_actions"])?,
             crop: match meta.get("crop") {
@@ -775,6 +778,30 @@ mod tests {
             "34,0,160,160",
         ];
         assert!(pipe_of(&radial).is_err());
+    }
+
+    /// `--screen-width` makes the frame `--screen` rows by that many columns: it reaches the env's
+    /// space and the policy's meta and back; unset, the meta has no `screen_width`.
+    #[test]
+    fn a_screen_width_is_part_of_the_pipeline_and_its_record() {
+        let tall = ["--env", "pong", "--screen", "56", "--screen-width", "32"];
+        let pipe = pipe_of(&tall).unwrap();
+        assert_eq!((pipe.screen, pipe.screen_width), (56, Some(32)));
+        let mut meta = serde_json::json!({});
+        pipe.record(&mut meta);
+        assert_eq!(meta["screen_width"], 32);
+        assert_eq!(Pipeline::from_meta(&meta).unwrap(), pipe);
+        let env = stack_on(make_with("pong", &Default::default()).unwrap(), pipe, false).unwrap();
+        assert_eq!(
+            env.observation_space().as_box().unwrap().shape,
+            vec![56, 32, 4]
+        );
+        let mut plain = serde_json::json!({});
+        Pipeline::DEFAULT.record(&mut plain);
+        assert!(plain.get("screen_width").is_none(), "{plain}");
+        let zero = pipe_of(&["--env", "pong", "--screen-width", "0"]).unwrap();
+        let e = stack_on(make_with("pong", &Default::default()).unwrap(), zero, false).err();
+        assert!(format!("{:#}", e.unwrap()).contains("screen_width"));
     }
 
     /// `--actions N` keeps the first N and is recorded as N (as the radial runs' meta has it),

@@ -1315,7 +1315,12 @@ fn train_loop(
         let action = explorer.act(eps, &mut rng, || {
             l.q.forward_tape(&scaled(&ep.obs)?, 1, &mut l.tape_act);
             let out = l.tape_act.output();
-            Ok(argmax(&q_from_output(out, a, cfg.dueling, cfg.quantile_count())))
+            Ok(argmax(&q_from_output(
+                out,
+                a,
+                cfg.dueling,
+                cfg.quantile_count(),
+            )))
         })?;
         let ended = env_step(env, &mut rb, &mut ep, action)?;
         if ck.is_some() {

@@ -84,9 +84,7 @@ impl QuantileConfig {
 /// Q(s, ·) = the mean of the quantiles, from per-quantile rows `z` (`[rows, n, a]`) to `[rows, a]`.
 pub fn means(z: &[f32], n: usize, a: usize) -> Vec<f32> {
     z.chunks_exact(n * a)
-        .flat_map(|row| {
-            (0..a).map(move |b| (0..n).map(|j| row[j * a + b]).sum::<f32>() / n as f32)
-        })
+        .flat_map(|row| (0..a).map(move |b| (0..n).map(|j| row[j * a + b]).sum::<f32>() / n as f32))
         .collect()
 }
 
