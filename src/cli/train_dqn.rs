@@ -306,7 +306,10 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// target in place of double DQN's gave +12.05 and +6.9 over 40 on the same seeds. Since the
 /// fourteenth session the rate decays on from 1e-5 to 1e-6 at the last step instead of being held
 /// (`learning_rate_final`): +12.2 and +12.0 over 40 games on seeds 1 and 2, every game won. On Pong its
-/// pipeline ([`pipeline`]) also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
+/// pipeline ([`pipeline`]) also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`]; with
+/// `--screen 56 --screen-width 32` (taller frames, 1.05× the time per step; fifteenth session) it
+/// scored +13.9 over 40 games on seed 1, the best so far, but the frames stay 42 × 42 until a second
+/// seed agrees.
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,
