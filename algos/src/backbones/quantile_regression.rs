@@ -47,9 +47,13 @@ impl QuantileConfig {
 
     /// The quantile midpoints τ̂_i = (2i − 1)/(2N), i = 1..N.
     pub fn midpoints(&self) -> Vec<f32> {
-        (0..self.n)
-            .map(|i| (2 * i + 1) as f32 / (2 * self.n) as f32)
-            .collect()
+        self.midpoint_iter().collect()
+    }
+
+    /// [`Self::midpoints`] without the allocation (the loss runs once per minibatch row).
+    fn midpoint_iter(&self) -> impl Iterator<Item = f32> {
+        let n = self.n;
+        (0..n).map(move |i| (2 * i + 1) as f32 / (2 * n) as f32)
     }
 
     /// The quantile Huber loss L of one transition's quantiles `theta` (θ_i of the action taken,
@@ -60,7 +64,7 @@ impl QuantileConfig {
         assert!(theta.len() == n && grad.len() == n && !target.is_empty());
         let m = target.len() as f32;
         let mut loss = 0f32;
-        for ((&th, tau), g) in theta.iter().zip(self.midpoints()).zip(grad.iter_mut()) {
+        for ((&th, tau), g) in theta.iter().zip(self.midpoint_iter()).zip(grad.iter_mut()) {
             let (mut li, mut gi) = (0f32, 0f32);
             for &y in target {
                 let u = y - th;
