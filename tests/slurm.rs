@@ -135,11 +135,18 @@ fn a_sweep_on_slurm_survives_a_cancelled_task_and_reports_as_a_local_sweep() {
     let runs = std::fs::read_to_string(scripts.join("runs.sh")).unwrap();
     assert!(runs.contains("#SBATCH --time=00:40:00"), "{runs}");
 
-    // Cancel the first method run seen running (after its π_0 job), then let the rest finish.
+    // Cancel the first method run seen running (after its π_0 job) whose command has begun (its
+    // log exists, so the script's trap is set), then let the rest finish. Slurm lists a task as
+    // running a moment before its script starts; one cancelled then never started, and says so.
+    let begun = |n: &str| dir.join("sl/logs").join(format!("{n}.log")).is_file();
     let s = wait_for(&dir, "sl", Duration::from_secs(900), |s| {
-        s.iter().any(|(w, ..)| w == "running")
+        s.iter().any(|(w, n, _)| w == "running" && begun(n))
     });
-    let (_, victim, id) = s.iter().find(|(w, ..)| w == "running").unwrap().clone();
+    let (_, victim, id) = s
+        .iter()
+        .find(|(w, n, _)| w == "running" && begun(n))
+        .unwrap()
+        .clone();
     let o = Command::new("scancel").arg(&id).output().unwrap();
     assert!(o.status.success(), "scancel {id}: {}", text(&o));
     let s = wait_for(&dir, "sl", Duration::from_secs(1200), settled);
