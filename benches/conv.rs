@@ -1,10 +1,11 @@
 //! The DQN Q-network's speed (`algos/src/nn/conv.rs`): the default CNN on 42×42×4 frames
 //! (16@4s2 → 32@3s2 → 256 → 7), batch 32 — forward, forward + backward, and RADIAL's IBP pass with
 //! its backward — against the anchor measured in the same run: the same batch through the
-//! 7056-256-256-7 ReLU MLP the CNN replaced (`nn::dense`). `cargo bench --bench conv`.
+//! 7056-256-256-7 ReLU MLP the CNN replaced (`nn::dense`); and `--dqn-preset small`'s network
+//! on Pong's 56 × 32 frames with its convolutions direct or as im2col. `cargo bench --bench conv`.
 use criterion::{Criterion, criterion_group, criterion_main};
 use serl_algos::backbones::dqn::{DqnConfig, dueling_matrix};
-use serl_algos::nn::conv::{ConvNet, ConvTape, IbpTape};
+use serl_algos::nn::conv::{ConvNet, ConvSpec, ConvTape, IbpTape, set_direct_convolutions};
 use serl_algos::nn::{Activation, Dense, MlpConfig, Tape, device};
 use std::hint::black_box;
 
@@ -69,5 +70,42 @@ fn q_network(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, q_network);
+/// `--dqn-preset small`'s network (16@4s2 → 16@3s2 → 256 → 4) on Pong's 56 × 32 × 4 frames,
+/// 8 rows (one of its update's two shards): the forward pass and the forward + backward pass
+/// with the convolutions computed directly (`nn::direct_conv`, the default where it applies)
+/// and as im2col and gemm (the anchor, in the same run; the same bits).
+fn small_preset_network(c: &mut Criterion) {
+    let conv = |kernel| ConvSpec {
+        channels: 16,
+        kernel,
+        stride: 2,
+    };
+    let net = ConvNet::new((56, 32, 4), &[conv(4), conv(3)], &[256], 4, 0).unwrap();
+    let rows = 8;
+    let x: Vec<f32> = (0..rows * net.input_size())
+        .map(|i| ((i * 7919) % 255) as f32 / 255.0)
+        .collect();
+    let dy = vec![0.01f32; rows * 4];
+    let mut g = c.benchmark_group("dqn_small_preset_56x32_rows8");
+    let (mut ct, mut grads) = (ConvTape::default(), net.zeros_like());
+    for (name, direct) in [("im2col", false), ("direct", true)] {
+        set_direct_convolutions(direct);
+        g.bench_function(format!("{name}_forward"), |b| {
+            b.iter(|| {
+                net.forward_tape(black_box(&x), rows, &mut ct);
+                black_box(ct.output()[0])
+            })
+        });
+        g.bench_function(format!("{name}_forward_backward"), |b| {
+            b.iter(|| {
+                net.forward_tape(black_box(&x), rows, &mut ct);
+                net.backward(&ct, &dy, Some(&mut grads), false);
+            })
+        });
+    }
+    set_direct_convolutions(true);
+    g.finish();
+}
+
+criterion_group!(benches, q_network, small_preset_network);
 criterion_main!(benches);

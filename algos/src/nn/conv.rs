@@ -16,6 +16,7 @@
 //! dueling head's Q = V + A − mean A) is folded into that layer's weights before bounding, which
 //! gives tighter bounds than bounding V and A apart.
 use super::dense::matmul;
+use super::direct_conv;
 use crate::error::{AlgoError, Result, io};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -70,10 +71,25 @@ pub struct ConvNet {
     pub layers: Vec<Layer>,
 }
 
-/// What a forward pass keeps for the backward pass: each layer's input matrix and output.
+thread_local! {
+    static DIRECT: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
+    static BUILT: std::cell::Cell<Vec<f32>> = const { std::cell::Cell::new(Vec::new()) };
+}
+
+/// Whether this thread's forward passes compute the convolutions [`direct_conv`] can compute
+/// that way (true, the default) or all of them as im2col and a product (false): the same bits
+/// either way (a test pins it), for benchmarks and checks of that.
+pub fn set_direct_convolutions(on: bool) {
+    DIRECT.set(on);
+}
+
+/// What a forward pass keeps for the backward pass: each layer's input matrix and output. A
+/// convolution computed by [`direct_conv`] leaves its input matrix empty (the backward pass
+/// builds it when it needs it); then the network's input is kept in `input` for layer 0.
 #[derive(Default, Debug, Clone)]
 pub struct ConvTape {
     rows: usize,
+    input: Vec<f32>,
     cols: Vec<Vec<f32>>,
     outs: Vec<Vec<f32>>,
 }
@@ -222,15 +238,23 @@ impl ConvNet {
         let first = self
             .layers
             .first()
-            .map_or(0, |l| l.rows(tape.rows) * l.inputs);
+            .map_or(0, |l| match l.direct(tape.rows) {
+                true => tape.rows * self.input_size(),
+                false => l.rows(tape.rows) * l.inputs,
+            });
+        let kept = match self.layers.first().is_some_and(|l| l.direct(tape.rows)) {
+            true => tape.input.len(),
+            false => tape.cols.first().map_or(0, Vec::len),
+        };
         assert!(
-            tape.cols.len() == self.layers.len() && tape.cols[0].len() == first,
+            tape.cols.len() == self.layers.len() && kept == first,
             "ConvNet::forward_tape_again: a tape of another network's shape"
         );
         self.forward_from(None, tape.rows, tape);
     }
 
-    /// [`ConvNet::forward_tape`] on `x`, or (None) on the input matrix already in `tape.cols[0]`.
+    /// [`ConvNet::forward_tape`] on `x`, or (None) on the input matrix already in `tape.cols[0]`
+    /// (or the input in `tape.input` when layer 0 is a [`direct_conv`]).
     fn forward_from(&self, x: Option<&[f32]>, rows: usize, tape: &mut ConvTape) {
         let n = self.layers.len();
         tape.rows = rows;
@@ -241,6 +265,25 @@ impl ConvNet {
         for (k, l) in self.layers.iter().enumerate() {
             let (done, rest) = tape.outs.split_at_mut(k);
             let r = l.rows(rows);
+            let z = &mut rest[0];
+            z.resize(r * l.out, 0.0);
+            if let (Some(g), true) = (l.geom, l.direct(rows)) {
+                tape.cols[k].clear();
+                let input: &[f32] = match (k, x) {
+                    (0, Some(x)) => {
+                        tape.input.clear();
+                        tape.input.extend_from_slice(x);
+                        x
+                    }
+                    (0, None) => &tape.input,
+                    _ => &done[k - 1],
+                };
+                direct_conv::forward(&g, input, &l.w, &l.b, rows, z);
+                if k + 1 < n {
+                    z.iter_mut().for_each(|v| *v = v.max(0.0));
+                }
+                continue;
+            }
             let cols: &[f32] = match (l.geom, k, x) {
                 (_, 0, None) => &tape.cols[0],
                 (Some(_), 0, Some(x)) => {
@@ -260,8 +303,6 @@ impl ConvNet {
                 }
                 (None, _, _) => &done[k - 1],
             };
-            let z = &mut rest[0];
-            z.resize(r * l.out, 0.0);
             l.affine(cols, r, &l.w, Some(&l.b), z);
             if k + 1 < n {
                 z.iter_mut().for_each(|v| *v = v.max(0.0));
@@ -289,6 +330,9 @@ impl ConvNet {
         let rows = tape.rows;
         assert_eq!(dy.len(), rows * self.output_size(), "ConvNet: dy size");
         let mut dz = dy.to_vec();
+        // This thread's buffer for the input matrices the direct passes left (reused: a fresh
+        // one is new pages to fault in on every call).
+        let mut built = BUILT.take();
         for k in (0..self.layers.len()).rev() {
             let l = &self.layers[k];
             let r = l.rows(rows);
@@ -296,6 +340,16 @@ impl ConvNet {
                 let g = &mut g.layers[k];
                 let input = match (l.geom, k) {
                     (None, k) if k > 0 => &tape.outs[k - 1][..],
+                    // A direct convolution's pass left its input matrix to be built here.
+                    (Some(_), k) if tape.cols[k].is_empty() => {
+                        let x = if k == 0 {
+                            &tape.input
+                        } else {
+                            &tape.outs[k - 1]
+                        };
+                        l.columns_into(x, rows, &mut built);
+                        &built[..]
+                    }
                     _ => &tape.cols[k][..],
                 };
                 let cols = (input, 1, l.inputs);
@@ -303,6 +357,7 @@ impl ConvNet {
                 col_sums(&dz, l.out, &mut g.b);
             }
             if k == 0 && !input_grad {
+                BUILT.set(built);
                 return None;
             }
             let mut dx = l.input_grad(&dz, r, (&l.w, l.out), rows);
@@ -314,6 +369,7 @@ impl ConvNet {
             }
             dz = dx;
         }
+        BUILT.set(built);
         Some(dz)
     }
 
@@ -594,6 +650,15 @@ impl Layer {
         }
     }
 
+    /// Whether this layer's forward pass on `batch` samples is a [`direct_conv`] (same bits as
+    /// im2col and the product, no input matrix).
+    fn direct(&self, batch: usize) -> bool {
+        DIRECT.get()
+            && self
+                .geom
+                .is_some_and(|g| direct_conv::applies(&g, self.out, batch))
+    }
+
     /// Rows of this layer's input matrix for `batch` samples.
     fn rows(&self, batch: usize) -> usize {
         self.geom.map_or(batch, |g| batch * g.positions())
@@ -733,6 +798,60 @@ fn col2im_add(g: &Geom, cols: &[f32], dx: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `--dqn-preset small`'s network (16@4s2 → 16@3s2 → 256 → 4) on `input` frames.
+    fn preset_net(input: (usize, usize, usize)) -> ConvNet {
+        let conv = |kernel| ConvSpec {
+            channels: 16,
+            kernel,
+            stride: 2,
+        };
+        ConvNet::new(input, &[conv(4), conv(3)], &[256], 4, 3).unwrap()
+    }
+
+    /// The preset's convolutions computed by [`direct_conv`] (where it applies on this CPU)
+    /// give the bits of im2col and gemm: every output of the forward pass, of a second pass on
+    /// its tape, and every gradient of the backward pass (whose input matrices the direct pass
+    /// left to build), on the 56 × 32 and 42 × 42 frames, for 8 samples and for 1 (acting).
+    #[test]
+    fn a_direct_convolution_gives_the_bits_of_im2col_and_the_product() {
+        for frame in [(56, 32, 4), (42, 42, 4)] {
+            for rows in [8, 1] {
+                let n = preset_net(frame);
+                let mut other = n.clone();
+                other.params_mut().flatten().for_each(|v| *v *= 0.75);
+                let x = input(rows * n.input_size(), 5);
+                let dy = input(rows * n.output_size(), 6);
+                let pass = |direct: bool| {
+                    set_direct_convolutions(direct);
+                    let (mut tape, mut grads) = (ConvTape::default(), n.zeros_like());
+                    other.forward_tape(&x, rows, &mut tape);
+                    n.forward_tape_again(&mut tape);
+                    let again = tape.outs.clone();
+                    n.forward_tape(&x, rows, &mut tape);
+                    n.backward(&tape, &dy, Some(&mut grads), false);
+                    set_direct_convolutions(true);
+                    (again, tape.outs, grads)
+                };
+                let bits = |v: &[Vec<f32>]| -> Vec<Vec<u32>> {
+                    v.iter()
+                        .map(|l| l.iter().map(|x| x.to_bits()).collect())
+                        .collect()
+                };
+                let ((a1, o1, g1), (a2, o2, g2)) = (pass(true), pass(false));
+                assert_eq!((bits(&a1), bits(&o1)), (bits(&a2), bits(&o2)), "{frame:?}");
+                let grads = |g: &ConvNet| bits(&g.params().cloned().collect::<Vec<_>>());
+                assert_eq!(grads(&g1), grads(&g2), "{frame:?}, {rows} rows");
+                let direct = n.layers[0].direct(rows);
+                assert_eq!(direct, direct_conv::avx512(), "it runs where AVX-512 is");
+            }
+        }
+        let tiny = preset_net((12, 12, 4));
+        assert!(
+            !tiny.layers[1].direct(1),
+            "2 × 2 positions: gemm's small-size path"
+        );
+    }
 
     fn net() -> ConvNet {
         let convs = [

@@ -4,6 +4,7 @@
 //! - [`mlp`]: the MLP builder (sizes, activation, orthogonal or default init, output gain);
 //! - [`conv`]: convolutional Q-networks on plain buffers, with IBP and its backward pass (DQN,
 //!   RADIAL-DQN);
+//! - [`direct_conv`]: a 16-channel convolution's forward pass without im2col (the same bits, faster);
 //! - [`dense`]: the same networks on plain buffers with hand-written backpropagation (hot loops);
 //! - [`fingerprint`]: a hash of this machine's arithmetic on those paths (which machines reproduce each
 //!   other's runs bit for bit);
@@ -15,6 +16,7 @@
 pub mod checkpoint;
 pub mod conv;
 pub mod dense;
+pub mod direct_conv;
 pub mod fingerprint;
 pub mod ibp;
 pub mod mlp;
