@@ -17,6 +17,7 @@
 //! gives tighter bounds than bounding V and A apart.
 use super::dense::matmul;
 use super::direct_conv;
+use super::input_grad;
 use crate::error::{AlgoError, Result, io};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -698,11 +699,11 @@ impl Layer {
     ) {
         let Some(g) = self.geom else {
             let d = sized(dx, rows * self.inputs);
-            matmul(rows, self.inputs, out, d, false, (dz, out, 1), (w, 1, out));
+            input_grad::input_grad(rows, self.inputs, out, dz, w, d);
             return;
         };
         let d = sized(dcols, rows * self.inputs);
-        matmul(rows, self.inputs, out, d, false, (dz, out, 1), (w, 1, out));
+        input_grad::input_grad(rows, self.inputs, out, dz, w, d);
         let per = g.h * g.w * g.c;
         dx.clear();
         dx.resize(batch * per, 0.0);

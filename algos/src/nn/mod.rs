@@ -5,6 +5,7 @@
 //! - [`conv`]: convolutional Q-networks on plain buffers, with IBP and its backward pass (DQN,
 //!   RADIAL-DQN);
 //! - [`direct_conv`]: a 16-channel convolution's forward pass without im2col (the same bits, faster);
+//! - [`input_grad`]: a layer's input gradient ∂L/∂z·Wᵀ for a few rows without gemm's copy of W (the same bits);
 //! - [`dense`]: the same networks on plain buffers with hand-written backpropagation (hot loops);
 //! - [`fingerprint`]: a hash of this machine's arithmetic on those paths (which machines reproduce each
 //!   other's runs bit for bit);
@@ -19,6 +20,7 @@ pub mod dense;
 pub mod direct_conv;
 pub mod fingerprint;
 pub mod ibp;
+pub mod input_grad;
 pub mod mlp;
 pub mod optim_state;
 
