@@ -34,9 +34,10 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 10)]
     pub eval_episodes: usize,
     /// DQN: the side of the square grey frame the agent sees (AtariPreprocessing's screen_size),
-    /// its height with --screen-width.
-    #[arg(long, default_value_t = super::train_dqn::DEFAULT_SCREEN)]
-    pub screen: usize,
+    /// its height with --screen-width [default: 42; `--dqn-preset small` on Pong: 56 rows × 32
+    /// columns when neither --screen nor --screen-width is given].
+    #[arg(long)]
+    pub screen: Option<usize>,
     /// DQN: the frame's width when it is not square: --screen rows × this many columns
     /// (Gymnasium's screen_size=(width, height)); --screen if unset.
     #[arg(long)]

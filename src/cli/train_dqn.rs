@@ -30,13 +30,20 @@ pub const DEFAULT_SCREEN: usize = 42;
 pub const DEFAULT_STACK: usize = 4;
 
 /// The pipeline of `--dqn-preset` (`--screen`, `--stack`, `--crop` and `--actions` unless
-/// `radial`); `small` on Pong crops to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`] unless told.
+/// `radial`); `small` on Pong crops to [`PONG_COURT`], keeps [`PONG_NO_FIRE`] and resizes to
+/// [`PONG_FRAME`] unless told.
 fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
     let small_pong = a.dqn_preset.as_deref() == Some("small") && id == "PongNative-v0";
     match a.dqn_preset.as_deref() {
         None | Some("small") => Ok(Pipeline {
-            screen: a.screen,
-            screen_width: a.screen_width,
+            screen: match (a.screen, a.screen_width) {
+                (None, None) if small_pong => PONG_FRAME.0,
+                (s, _) => s.unwrap_or(DEFAULT_SCREEN),
+            },
+            screen_width: match (a.screen, a.screen_width) {
+                (None, None) if small_pong => Some(PONG_FRAME.1),
+                (_, w) => w,
+            },
             stack: a.stack,
             actions: match a.actions.as_deref() {
                 Some(k) => Some(Kept::parse(k)?),
@@ -73,6 +80,11 @@ pub const PONG_COURT: Crop = Crop {
     height: 160,
     width: 160,
 };
+
+/// The frame `--dqn-preset small` resizes Pong's court to, (rows, columns), unless `--screen`
+/// or `--screen-width` is given: 56 × 32, the court's rows at 2.9 px a pixel and its columns
+/// at 5 px (1.05× the time per step of 42 × 42; docs/games/README.md, "taller frames").
+pub const PONG_FRAME: (usize, usize) = (56, 32);
 
 /// Pong's NOOP, RIGHT and LEFT without their FIRE twins (FIRE does nothing in this Pong):
 /// `--dqn-preset small` keeps these three on Pong (docs/games/README.md, "the action set").
@@ -306,10 +318,11 @@ fn config(a: &TrainArgs, id: &str) -> Result<DqnConfig> {
 /// target in place of double DQN's gave +12.05 and +6.9 over 40 on the same seeds. Since the
 /// fourteenth session the rate decays on from 1e-5 to 1e-6 at the last step instead of being held
 /// (`learning_rate_final`): +12.2 and +12.0 over 40 games on seeds 1 and 2, every game won. On Pong its
-/// pipeline ([`pipeline`]) also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`]; with
-/// `--screen 56 --screen-width 32` (taller frames, 1.05× the time per step; fifteenth session) it
-/// scored +13.9 over 40 games on seed 1, the best so far, but the frames stay 42 × 42 until a second
-/// seed agrees.
+/// pipeline ([`pipeline`]) also crops the frames to [`PONG_COURT`] and keeps [`PONG_NO_FIRE`].
+/// Since the sixteenth session it resizes Pong's court to [`PONG_FRAME`], 56 rows × 32 columns
+/// (taller frames, 1.05× the time per step): +13.9 over 40 games on seed 1 (fifteenth session)
+/// and ahead of 42 × 42 at every 100k steps on seeds 1 and 2 (docs/games/README.md, "taller
+/// frames"); `--screen 42` gives the square frames back.
 fn small_preset(cfg: &mut DqnConfig) {
     let conv = |channels, kernel| ConvSpec {
         channels,
@@ -675,9 +688,9 @@ mod tests {
     }
 
     /// `--dqn-preset small` is the small-network Pong learner of docs/games/README.md (its
-    /// settings and court crop as the committed run's config.json has them, ε over 100k steps);
-    /// `--dqn` and `--crop` still override it, and it crops no other game; an unknown preset
-    /// names the known ones.
+    /// settings, court crop and 56 × 32 frame as the committed run's config.json has them, ε over
+    /// 100k steps); `--dqn`, `--crop`, `--screen` and `--screen-width` still override it, and it
+    /// crops no other game; an unknown preset names the known ones.
     #[test]
     fn the_small_preset_is_the_committed_pong_run() {
         let small = [
@@ -691,7 +704,7 @@ mod tests {
         let cfg = cfg_of(&small).unwrap();
         let run = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/docs/results/dqn/pong-preset-h256-final1e-6-2t-s1-1200k/config.json"
+            "/docs/results/dqn/pong-preset-tall56x32-2t-s1-1200k/config.json"
         ))
         .unwrap();
         let run: serde_json::Value = serde_json::from_str(&run).unwrap();
@@ -706,6 +719,11 @@ mod tests {
         assert_eq!(pipe.crop, Some(PONG_COURT));
         assert_eq!(pipe.actions.map(Kept::list), Some(vec![0, 2, 3]));
         assert_eq!(Pipeline::from_meta(&run).unwrap(), pipe);
+        assert_eq!((pipe.screen, pipe.screen_width), (56, Some(32)));
+        let square = pipe_of(&[&small[..], &["--screen", "42"]].concat()).unwrap();
+        assert_eq!((square.screen, square.screen_width), (42, None));
+        let wide = pipe_of(&[&small[..], &["--screen-width", "48"]].concat()).unwrap();
+        assert_eq!((wide.screen, wide.screen_width), (DEFAULT_SCREEN, Some(48)));
         let whole = pipe_of(&[&small[..], &["--crop", "0,0,210,160"]].concat()).unwrap();
         assert_eq!(whole.crop.map(|c| c.height), Some(210));
         let six = pipe_of(&[&small[..], &["--actions", "6"]].concat()).unwrap();
