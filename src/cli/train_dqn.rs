@@ -34,16 +34,14 @@ pub const DEFAULT_STACK: usize = 4;
 /// [`PONG_FRAME`] unless told.
 fn pipeline(a: &TrainArgs, id: &str) -> Result<Pipeline> {
     let small_pong = a.dqn_preset.as_deref() == Some("small") && id == "PongNative-v0";
+    let (screen, screen_width) = match (a.screen, a.screen_width) {
+        (None, None) if small_pong => (PONG_FRAME.0, Some(PONG_FRAME.1)),
+        (s, w) => (s.unwrap_or(DEFAULT_SCREEN), w),
+    };
     match a.dqn_preset.as_deref() {
         None | Some("small") => Ok(Pipeline {
-            screen: match (a.screen, a.screen_width) {
-                (None, None) if small_pong => PONG_FRAME.0,
-                (s, _) => s.unwrap_or(DEFAULT_SCREEN),
-            },
-            screen_width: match (a.screen, a.screen_width) {
-                (None, None) if small_pong => Some(PONG_FRAME.1),
-                (_, w) => w,
-            },
+            screen,
+            screen_width,
             stack: a.stack,
             actions: match a.actions.as_deref() {
                 Some(k) => Some(Kept::parse(k)?),

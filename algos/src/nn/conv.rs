@@ -236,16 +236,14 @@ impl ConvNet {
     /// the target network's: docs/performance.md). The outputs equal [`ConvNet::forward_tape`]'s
     /// on the same input bit for bit (a test pins it).
     pub fn forward_tape_again(&self, tape: &mut ConvTape) {
-        let first = self
-            .layers
-            .first()
-            .map_or(0, |l| match l.direct(tape.rows) {
-                true => tape.rows * self.input_size(),
-                false => l.rows(tape.rows) * l.inputs,
-            });
-        let kept = match self.layers.first().is_some_and(|l| l.direct(tape.rows)) {
-            true => tape.input.len(),
-            false => tape.cols.first().map_or(0, Vec::len),
+        // What the first layer reads again: the input (a direct convolution) or its matrix.
+        let (kept, first) = match self.layers.first() {
+            Some(l) if l.direct(tape.rows) => (tape.input.len(), tape.rows * self.input_size()),
+            Some(l) => (
+                tape.cols.first().map_or(0, Vec::len),
+                l.rows(tape.rows) * l.inputs,
+            ),
+            None => (0, 0),
         };
         assert!(
             tape.cols.len() == self.layers.len() && kept == first,
