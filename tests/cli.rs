@@ -446,6 +446,13 @@ fn train_dqn_on_pong_writes_its_run_folder() {
         "0",
     ];
     fails_with(&zero, "--threads must be ≥ 1");
+    let never = [&zero[..zero.len() - 2], &["--eval-every", "0"]].concat();
+    fails_with(&never, "--eval-every must be ≥ 1");
+    let ppo = ["train", "--algo", "ppo", "--env", "hopper", "--out", b];
+    fails_with(
+        &[&ppo[..], &["--eval-every", "9"]].concat(),
+        "needs --algo dqn",
+    );
     assert!(!bad.exists());
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -461,6 +468,7 @@ fn train_dqn_resumes_bit_exactly_after_a_kill() {
         let mut c = bin();
         c.args(["train", "--algo", "dqn", "--env", "pong", "--steps", "3000"])
             .args(["--checkpoint-every", "1", "--eval-episodes", "1"])
+            .args(["--eval-every", "1000"])
             .args([
                 "--dqn",
                 "conv=[]",
@@ -522,6 +530,20 @@ fn train_dqn_resumes_bit_exactly_after_a_kill() {
         read(&cut, "policy/weights.bin")
     );
     assert_eq!(read(&full, "metrics.csv"), read(&cut, "metrics.csv"));
+    // The evaluations at 1,000 and 2,000 steps, made before the checkpoint at 2,048, are kept,
+    // with the returns of the run that was never stopped; the best is saved as a policy.
+    let evals = |d: &std::path::Path| {
+        let text = String::from_utf8(read(d, "evaluations.csv")).unwrap();
+        let rows = text.lines().skip(1).map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].to_string(), f[2].to_string(), f[3].to_string())
+        });
+        rows.collect::<Vec<_>>()
+    };
+    let steps: Vec<String> = evals(&full).into_iter().map(|r| r.0).collect();
+    assert_eq!(steps, ["1000", "2000"]);
+    assert_eq!(evals(&full), evals(&cut));
+    assert!(cut.join("policy-best/net.json").is_file());
     assert!(!cut.join("checkpoint").exists());
     let s: Value = serde_json::from_slice(&read(&cut, "summary.json")).unwrap();
     assert_eq!(s["resumed"], true);

@@ -2,6 +2,7 @@
 mod data_cmd;
 mod describe_cmd;
 mod env_cmd;
+mod periodic_eval;
 mod plot_cmd;
 mod plugin_cmd;
 mod render_cmd;

@@ -30,9 +30,13 @@ pub struct TrainArgs {
     /// Run folder: metrics.csv, config.json, policy/, summary.json.
     #[arg(long)]
     pub out: PathBuf,
-    /// Episodes of the final deterministic evaluation.
+    /// Episodes of the final deterministic evaluation (and of each `--eval-every` one).
     #[arg(long, default_value_t = 10)]
     pub eval_episodes: usize,
+    /// DQN: evaluate the greedy policy every N agent steps as well (SB3's EvalCallback):
+    /// `OUT/evaluations.csv` (step, seconds since start, returns) and the best in `OUT/policy-best/`.
+    #[arg(long, value_name = "N")]
+    pub eval_every: Option<usize>,
     /// DQN: the side of the square grey frame the agent sees (AtariPreprocessing's screen_size),
     /// its height with --screen-width [default: 42; `--dqn-preset small` on Pong: 56 rows × 32
     /// columns when neither --screen nor --screen-width is given].
@@ -120,6 +124,9 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     }
     if !a.dqn_sets.is_empty() {
         bail!("--dqn sets DQN's options: it needs --algo dqn or radial-dqn");
+    }
+    if a.eval_every.is_some() {
+        bail!("--eval-every evaluates DQN runs: it needs --algo dqn or radial-dqn");
     }
     let Some(backbone) = Pi0Backbone::parse(&a.algo) else {
         let hint = serl_envs::error::closest(&a.algo, ALGOS.iter().copied())

@@ -9,6 +9,7 @@
 //! `OUT/checkpoint/` ([`serl_algos::backbones::dqn_checkpoint`]); the same command with the same
 //! `--out` resumes it bit-exactly, and the checkpoint is removed once the results are saved.
 use super::env_cmd::EnvArgs;
+use super::periodic_eval::PeriodicEval;
 use super::train_cmd::TrainArgs;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -349,6 +350,12 @@ fn checkpoint(a: &TrainArgs, config: &serde_json::Value) -> Result<(TrainCheckpo
     if a.checkpoint_every == 0 {
         bail!("--checkpoint-every must be ≥ 1");
     }
+    if a.eval_every == Some(0) {
+        bail!("--eval-every must be ≥ 1");
+    }
+    if a.eval_every.is_some() && a.eval_episodes == 0 {
+        bail!("--eval-every needs --eval-episodes ≥ 1");
+    }
     let ck = TrainCheckpoint {
         dir: a.out.join("checkpoint"),
         every: a.checkpoint_every * 2048,
@@ -408,21 +415,46 @@ pub fn train(a: &TrainArgs) -> Result<()> {
         ck: &ck,
         run: config.clone(),
     };
-    let policy = dqn::train_resumable(env.as_mut(), &cfg, &run, &mut |r| {
-        bar.set_position(r.step as u64);
-        last = r.episodic_return.unwrap_or(last);
-        bar.set_message(format!("clipped return {last:.1}, ε {:.2}", r.epsilon));
-        let ret = r.episodic_return.map(|v| v.to_string()).unwrap_or_default();
-        if io.is_ok() {
-            io = writeln!(csv, "{},{},{},{ret}", r.step, r.epsilon, r.loss)
-                .and_then(|_| csv.flush());
-        }
-    })?;
+    let mut meta = serde_json::json!({"env": env.id(), "trained_as": a.algo});
+    pipe.record(&mut meta);
+    let mut evals = match a.eval_every {
+        Some(_) => Some(PeriodicEval::open(
+            &a.out,
+            stack(&a.env, pipe, false)?,
+            a.eval_episodes,
+            meta.clone(),
+            (t0, resumed_at),
+        )?),
+        None => None,
+    };
+    let mut run_eval = |step, p: &DqnPolicy| {
+        evals
+            .as_mut()
+            .map_or(Ok(()), |e: &mut PeriodicEval| e.run(step, p))
+    };
+    let mut hook = a.eval_every.map(|every| dqn::DqnEval {
+        every,
+        run: &mut run_eval,
+    });
+    let policy = dqn::train_resumable(
+        env.as_mut(),
+        &cfg,
+        &run,
+        &mut |r| {
+            bar.set_position(r.step as u64);
+            last = r.episodic_return.unwrap_or(last);
+            bar.set_message(format!("clipped return {last:.1}, ε {:.2}", r.epsilon));
+            let ret = r.episodic_return.map(|v| v.to_string()).unwrap_or_default();
+            if io.is_ok() {
+                io = writeln!(csv, "{},{},{},{ret}", r.step, r.epsilon, r.loss)
+                    .and_then(|_| csv.flush());
+            }
+        },
+        hook.as_mut(),
+    )?;
     io.context("writing metrics.csv")?;
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
-    let mut meta = serde_json::json!({"env": env.id(), "trained_as": a.algo});
-    pipe.record(&mut meta);
     policy.save(&a.out.join("policy"), meta)?;
     let mut clean = stack(&a.env, pipe, false)?;
     let returns = pixel_attack::evaluate(&policy, clean.as_mut(), a.eval_episodes, 1000, None)?;
@@ -431,7 +463,8 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     let summary = serde_json::json!({"algo": a.algo, "env": env.id(), "steps": a.steps, "seed": a.seed,
         "final_return": mean(&returns), "eval_returns": returns,
         "random_return": mean(&random), "random_returns": random, "wall_s": wall, "resumed": resumed_at.is_some(),
-        "env_steps_per_sec": (a.steps as f64 - resumed_at.unwrap_or(0) as f64) / wall});
+        "env_steps_per_sec": (a.steps as f64 - resumed_at.unwrap_or(0) as f64) / wall,
+        "periodic_eval": evals.as_ref().map(PeriodicEval::summary)});
     std::fs::write(
         a.out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,

@@ -1183,7 +1183,7 @@ pub fn train(
     cfg: &DqnConfig,
     on_log: &mut dyn FnMut(&DqnLogRow),
 ) -> Result<DqnPolicy> {
-    train_loop(env, cfg, None, on_log)
+    train_loop(env, cfg, (None, None), on_log)
 }
 
 /// A run's checkpoint: the folder (`every` counts agent steps) and the fingerprint that
@@ -1193,20 +1193,34 @@ pub struct DqnCheckpoint<'a> {
     pub run: serde_json::Value,
 }
 
+/// A periodic evaluation, SB3's `EvalCallback`: after every `every` agent steps (not after the
+/// last one: the caller evaluates the returned policy) the loop hands `run` the step count and a
+/// copy of the online network as a policy. It sees neither the loop's random numbers nor its
+/// environment, so a run's numbers do not depend on it; it runs on the loop's thread, with
+/// subnormals flushed as in training. An error it returns stops the run.
+pub struct DqnEval<'a> {
+    pub every: usize,
+    pub run: &'a mut dyn FnMut(usize, &DqnPolicy) -> Result<()>,
+}
+
 /// [`train`], checkpointing into `ck` every `ck.every` steps and resuming bit-exactly from the
 /// checkpoint found there ([`super::dqn_checkpoint`]); a resumed run first hands `on_log` the
-/// rows logged before the checkpoint. The checkpoint is left in place: the caller removes it
-/// once it has saved the results.
+/// rows logged before the checkpoint, and `eval` only the evaluations after it. The checkpoint
+/// is left in place: the caller removes it once it has saved the results.
 pub fn train_resumable(
     env: &mut dyn Env,
     cfg: &DqnConfig,
     ck: &DqnCheckpoint,
     on_log: &mut dyn FnMut(&DqnLogRow),
+    eval: Option<&mut DqnEval>,
 ) -> Result<DqnPolicy> {
     if ck.ck.every == 0 {
         return Err(AlgoError::Invalid("DQN: checkpoint every ≥ 1 step".into()));
     }
-    train_loop(env, cfg, Some(ck), on_log)
+    if eval.as_ref().is_some_and(|e| e.every == 0) {
+        return Err(AlgoError::Invalid("DQN: evaluate every ≥ 1 step".into()));
+    }
+    train_loop(env, cfg, (Some(ck), eval), on_log)
 }
 
 /// The running episode: the current observation and its return so far.
@@ -1288,7 +1302,7 @@ fn start(
 fn train_loop(
     env: &mut dyn Env,
     cfg: &DqnConfig,
-    ck: Option<&DqnCheckpoint>,
+    (ck, mut eval): (Option<&DqnCheckpoint>, Option<&mut DqnEval>),
     on_log: &mut dyn FnMut(&DqnLogRow),
 ) -> Result<DqnPolicy> {
     let (shape, a) = check(env, cfg)?;
@@ -1350,29 +1364,53 @@ fn train_loop(
         }
         match ck {
             Some(c) if (step + 1) % c.ck.every == 0 && step + 1 < cfg.total_steps => {
-                let hash = dqn_checkpoint::fnv1a(image_bytes(&ep.obs)?);
-                let state = DqnSaved::new(
-                    fingerprint(c, cfg),
-                    step + 1,
-                    RngState::of(&rng),
-                    (loss, ep.ret, hash),
-                    log.clone(),
-                    explorer.running,
-                );
-                let prio = rb.prio.as_ref().map(|p| p.snapshot(rb.cap));
-                let nets = (&l.q, &l.target, &l.adam);
-                dqn_checkpoint::save(c.ck, &state, nets, &pending, prio.as_ref())?;
+                let run = (&l, &rb, &ep, &rng);
+                save_checkpoint(c, cfg, step + 1, run, (loss, &log, explorer.running, &pending))?;
                 pending.clear();
             }
             _ => {}
         }
+        match eval.as_deref_mut() {
+            Some(e) if (step + 1) % e.every == 0 && step + 1 < cfg.total_steps => {
+                (e.run)(step + 1, &policy_of(l.q.clone(), a, cfg))?;
+            }
+            _ => {}
+        }
     }
-    Ok(DqnPolicy {
-        net: l.q,
+    Ok(policy_of(l.q, a, cfg))
+}
+
+/// Saves the state of the run after `steps` steps into `c`, with the actions taken since the
+/// last checkpoint (`pending`) for a resume to replay.
+fn save_checkpoint(
+    c: &DqnCheckpoint,
+    cfg: &DqnConfig,
+    steps: usize,
+    (l, rb, ep, rng): (&Learner, &Replay, &Episode, &ChaCha12Rng),
+    (loss, log, running, pending): (f32, &[RowBits], Running, &[usize]),
+) -> Result<()> {
+    let hash = dqn_checkpoint::fnv1a(image_bytes(&ep.obs)?);
+    let state = DqnSaved::new(
+        fingerprint(c, cfg),
+        steps,
+        RngState::of(rng),
+        (loss, ep.ret, hash),
+        log.to_vec(),
+        running,
+    );
+    let prio = rb.prio.as_ref().map(|p| p.snapshot(rb.cap));
+    let nets = (&l.q, &l.target, &l.adam);
+    dqn_checkpoint::save(c.ck, &state, nets, pending, prio.as_ref())
+}
+
+/// The greedy policy of the network `net` trained with `cfg` over `a` actions.
+fn policy_of(net: ConvNet, a: usize, cfg: &DqnConfig) -> DqnPolicy {
+    DqnPolicy {
+        net,
         actions: a,
         dueling: cfg.dueling,
         quantiles: cfg.quantile_count(),
-    })
+    }
 }
 
 /// The fingerprint a checkpoint is kept under: the caller's run description and the settings.
@@ -1896,10 +1934,21 @@ mod tests {
         };
         let mut full_log = Vec::new();
         let full = train(&mut Lights::new(), &cfg, &mut |r| full_log.push(r.clone())).unwrap();
+        // Evaluations every 300 steps: the interrupted run makes those at 300, 600 and 900, the
+        // resumed one (from the checkpoint at 750) those at 900 and 1200, with the same network
+        // at 900; the numbers are the run's without them.
+        let mut seen = Vec::new();
+        let mut record = |step, p: &DqnPolicy| {
+            seen.push((step, p.net.params().cloned().collect::<Vec<_>>()));
+            Ok(())
+        };
+        let mut every_300 = DqnEval {
+            every: 300,
+            run: &mut record,
+        };
         let cut = catch_unwind(AssertUnwindSafe(|| {
-            train_resumable(&mut Lights::new(), &cfg, &run, &mut |r| {
-                assert!(r.step < 900, "interrupted");
-            })
+            let stop = &mut |r: &DqnLogRow| assert!(r.step < 900, "interrupted");
+            train_resumable(&mut Lights::new(), &cfg, &run, stop, Some(&mut every_300))
         }));
         assert!(cut.is_err());
         assert!(
@@ -1907,18 +1956,32 @@ mod tests {
             "checkpoints were written before the interruption"
         );
         let mut log = Vec::new();
-        let resumed =
-            train_resumable(&mut Lights::new(), &cfg, &run, &mut |r| log.push(r.clone())).unwrap();
+        let mut after = Vec::new();
+        let mut record_after = |step, p: &DqnPolicy| {
+            after.push((step, p.net.params().cloned().collect::<Vec<_>>()));
+            Ok(())
+        };
+        let mut again = DqnEval {
+            every: 300,
+            run: &mut record_after,
+        };
+        let keep = &mut |r: &DqnLogRow| log.push(r.clone());
+        let resumed = train_resumable(&mut Lights::new(), &cfg, &run, keep, Some(&mut again));
+        let resumed = resumed.unwrap();
         assert_eq!(
             full.net.params().collect::<Vec<_>>(),
             resumed.net.params().collect::<Vec<_>>()
         );
         assert_eq!(full_log, log);
+        let steps = |v: &[(usize, Vec<Vec<f32>>)]| v.iter().map(|e| e.0).collect::<Vec<_>>();
+        assert_eq!(steps(&seen), [300, 600, 900]);
+        assert_eq!(steps(&after), [900, 1200]);
+        assert_eq!(seen[2], after[0]);
         let other = DqnConfig {
             learning_rate: 2e-3,
             ..cfg.clone()
         };
-        let refused = train_resumable(&mut Lights::new(), &other, &run, &mut |_| {});
+        let refused = train_resumable(&mut Lights::new(), &other, &run, &mut |_| {}, None);
         assert!(
             matches!(refused, Err(AlgoError::Checkpoint { .. })),
             "{:?}",
@@ -1927,7 +1990,7 @@ mod tests {
         let record = dir.join("actions.f32");
         let bytes = std::fs::read(&record).unwrap();
         std::fs::write(&record, &bytes[..bytes.len() / 2]).unwrap();
-        let damaged = train_resumable(&mut Lights::new(), &cfg, &run, &mut |_| {});
+        let damaged = train_resumable(&mut Lights::new(), &cfg, &run, &mut |_| {}, None);
         assert!(
             matches!(damaged, Err(AlgoError::Checkpoint { .. })),
             "{:?}",
