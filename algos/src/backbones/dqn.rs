@@ -1364,8 +1364,8 @@ fn train_loop(
         }
         match ck {
             Some(c) if (step + 1) % c.ck.every == 0 && step + 1 < cfg.total_steps => {
-                let run = (&l, &rb, &ep, &rng);
-                save_checkpoint(c, cfg, step + 1, run, (loss, &log, explorer.running, &pending))?;
+                let (run, rest) = ((&l, &rb, &ep, &rng), (loss, &log[..], explorer.running));
+                save_checkpoint(c, cfg, step + 1, run, (rest, &pending))?;
                 pending.clear();
             }
             _ => {}
@@ -1387,7 +1387,7 @@ fn save_checkpoint(
     cfg: &DqnConfig,
     steps: usize,
     (l, rb, ep, rng): (&Learner, &Replay, &Episode, &ChaCha12Rng),
-    (loss, log, running, pending): (f32, &[RowBits], Running, &[usize]),
+    ((loss, log, running), pending): ((f32, &[RowBits], Running), &[usize]),
 ) -> Result<()> {
     let hash = dqn_checkpoint::fnv1a(image_bytes(&ep.obs)?);
     let state = DqnSaved::new(
