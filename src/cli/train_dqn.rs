@@ -350,12 +350,6 @@ fn checkpoint(a: &TrainArgs, config: &serde_json::Value) -> Result<(TrainCheckpo
     if a.checkpoint_every == 0 {
         bail!("--checkpoint-every must be ≥ 1");
     }
-    if a.eval_every == Some(0) {
-        bail!("--eval-every must be ≥ 1");
-    }
-    if a.eval_every.is_some() && a.eval_episodes == 0 {
-        bail!("--eval-every needs --eval-episodes ≥ 1");
-    }
     let ck = TrainCheckpoint {
         dir: a.out.join("checkpoint"),
         every: a.checkpoint_every * 2048,
@@ -385,6 +379,12 @@ fn checkpoint(a: &TrainArgs, config: &serde_json::Value) -> Result<(TrainCheckpo
 pub fn train(a: &TrainArgs) -> Result<()> {
     if a.out.join("summary.json").is_file() {
         bail!("{} holds a finished run (summary.json)", a.out.display());
+    }
+    if a.eval_every == Some(0) {
+        bail!("--eval-every must be ≥ 1");
+    }
+    if a.eval_every.is_some() && a.eval_episodes == 0 {
+        bail!("--eval-every needs --eval-episodes ≥ 1");
     }
     let id = serl_envs::spec(&a.env.env)?.id;
     let pipe = pipeline(a, id)?;

@@ -1937,11 +1937,15 @@ mod tests {
         // Evaluations every 300 steps: the interrupted run makes those at 300, 600 and 900, the
         // resumed one (from the checkpoint at 750) those at 900 and 1200, with the same network
         // at 900; the numbers are the run's without them.
+        type Seen = Vec<(usize, Vec<Vec<f32>>)>;
+        fn recorder(v: &mut Seen) -> impl FnMut(usize, &DqnPolicy) -> Result<()> + '_ {
+            move |step, p| {
+                v.push((step, p.net.params().cloned().collect()));
+                Ok(())
+            }
+        }
         let mut seen = Vec::new();
-        let mut record = |step, p: &DqnPolicy| {
-            seen.push((step, p.net.params().cloned().collect::<Vec<_>>()));
-            Ok(())
-        };
+        let mut record = recorder(&mut seen);
         let mut every_300 = DqnEval {
             every: 300,
             run: &mut record,
@@ -1957,10 +1961,7 @@ mod tests {
         );
         let mut log = Vec::new();
         let mut after = Vec::new();
-        let mut record_after = |step, p: &DqnPolicy| {
-            after.push((step, p.net.params().cloned().collect::<Vec<_>>()));
-            Ok(())
-        };
+        let mut record_after = recorder(&mut after);
         let mut again = DqnEval {
             every: 300,
             run: &mut record_after,
@@ -1973,7 +1974,8 @@ mod tests {
             resumed.net.params().collect::<Vec<_>>()
         );
         assert_eq!(full_log, log);
-        let steps = |v: &[(usize, Vec<Vec<f32>>)]| v.iter().map(|e| e.0).collect::<Vec<_>>();
+        drop((record, record_after)); // they borrow `seen` and `after`
+        let steps = |v: &Seen| v.iter().map(|e| e.0).collect::<Vec<_>>();
         assert_eq!(steps(&seen), [300, 600, 900]);
         assert_eq!(steps(&after), [900, 1200]);
         assert_eq!(seen[2], after[0]);
