@@ -1012,7 +1012,27 @@ impl<'a> StepPart<'a> {
     }
 
     /// g ← g + Σ shards (each zeroed), Adam's step along g, g ← 0, block by block (in cache).
+    /// Compiled for AVX-512 too and chosen at run time (16 lanes instead of the default target's
+    /// 4: its square roots and divisions were 14 % of a `--dqn-preset small` Pong step); every
+    /// operation is elementwise and Rust never fuses a multiply with an add, so both give the
+    /// same bits.
     fn run(self, step: &AdamStep) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports the feature the function is compiled for.
+            return unsafe { self.run_avx512(step) };
+        }
+        self.run_plain(step)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn run_avx512(self, step: &AdamStep) {
+        self.run_plain(step)
+    }
+
+    #[inline(always)]
+    fn run_plain(self, step: &AdamStep) {
         const BLOCK: usize = 2048;
         let StepPart {
             p,
@@ -1034,7 +1054,7 @@ impl<'a> StepPart<'a> {
                     *s = 0.0;
                 });
             }
-            step.apply(p, g, m, v);
+            step.apply_inline(p, g, m, v);
             g.fill(0.0);
         }
     }
@@ -1502,6 +1522,48 @@ mod tests {
     /// A minibatch cut into 2 or 3 shards on their own threads gives the one-thread gradient up
     /// to the rounding of its sums and the same TD errors in the batch's order (the priorities'
     /// update), and repeats bit for bit.
+    /// The AVX-512 build of the shard sum and Adam step gives the default build's bits (a length
+    /// past one 2,048 block and not a multiple of 16, two shards, moments of all signs).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx512_adam_step_has_the_plain_steps_bits() {
+        if !std::arch::is_x86_feature_detected!("avx512f") {
+            return;
+        }
+        let n = 2048 + 1000 + 5;
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut draw = || -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        let (p, g, m, s0, s1) = (draw(), draw(), draw(), draw(), draw());
+        let v: Vec<f32> = draw().iter().map(|x| x * x * 1e-3).collect();
+        let mut adam = Adam::for_params([p.clone()].iter());
+        let step = adam.next_step(3e-4);
+        let run = |avx512: bool| {
+            let (mut p, mut g, mut m, mut v) = (p.clone(), g.clone(), m.clone(), v.clone());
+            let (mut s0, mut s1) = (s0.clone(), s1.clone());
+            let part = StepPart {
+                p: &mut p,
+                g: &mut g,
+                shards: vec![&mut s0, &mut s1],
+                m: &mut m,
+                v: &mut v,
+            };
+            if avx512 {
+                // SAFETY: checked above.
+                unsafe { part.run_avx512(&step) }
+            } else {
+                part.run_plain(&step)
+            }
+            [&p, &g, &m, &v, &s0, &s1].map(|x| bits_of(x))
+        };
+        let (plain, wide) = (run(false), run(true));
+        assert_ne!(plain[0], bits_of(&p), "the step moved the parameters");
+        assert_eq!(plain, wide);
+    }
+
+    fn bits_of(x: &[f32]) -> Vec<u32> {
+        x.iter().map(|f| f.to_bits()).collect()
+    }
+
     #[test]
     fn sharded_updates_match_the_one_thread_update() {
         let spec = [ConvSpec {

@@ -459,6 +459,12 @@ impl AdamStep {
     /// The step on (a slice of) one tensor: parameters `p`, gradient `g`, moments `m` and `v`, all
     /// of one length. Elementwise, so slices of a tensor may be stepped apart, in any order.
     pub fn apply(&self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        self.apply_inline(p, g, m, v)
+    }
+    /// [`AdamStep::apply`], inlined into its caller, so that a caller compiled for more vector
+    /// lanes (`#[target_feature]`) steps with them.
+    #[inline(always)]
+    pub fn apply_inline(&self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
         assert!(
             p.len() == m.len() && g.len() == m.len() && v.len() == m.len(),
             "Adam: parameter sizes"
