@@ -448,13 +448,50 @@ fn train_dqn_on_pong_writes_its_run_folder() {
     fails_with(&zero, "--threads must be ≥ 1");
     let never = [&zero[..zero.len() - 2], &["--eval-every", "0"]].concat();
     fails_with(&never, "--eval-every must be ≥ 1");
+    let keep = [&zero[..zero.len() - 2], &["--keep-every", "0"]].concat();
+    fails_with(&keep, "--keep-every must be ≥ 1");
     let ppo = ["train", "--algo", "ppo", "--env", "hopper", "--out", b];
     fails_with(
         &[&ppo[..], &["--eval-every", "9"]].concat(),
         "needs --algo dqn",
     );
+    fails_with(
+        &[&ppo[..], &["--keep-every", "9"]].concat(),
+        "needs --algo dqn",
+    );
     assert!(!bad.exists());
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// `serl-bench average` on a run of [`train_dqn_resumes_bit_exactly_after_a_kill`]: one snapshot
+/// is its own mean, the mean of the snapshot and the final policy plays, and an existing network
+/// is not overwritten.
+fn averages_the_run(dir: &std::path::Path, run: &std::path::Path) {
+    let average = |out: &std::path::Path, inputs: &[&std::path::Path]| {
+        let mut c = bin();
+        c.args(["average", "--out", out.to_str().unwrap()]);
+        inputs.iter().for_each(|p| {
+            c.arg(p);
+        });
+        c.output().unwrap()
+    };
+    let (snap, one, two) = (run.join("snapshots/1500"), dir.join("one"), dir.join("two"));
+    let o = average(&one, &[&snap]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let w = |d: &std::path::Path| std::fs::read(d.join("weights.bin")).unwrap();
+    assert_eq!(w(&one), w(&snap));
+    let o = average(&two, &[&snap, run]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_ne!(w(&two), w(&snap));
+    let o = bin()
+        .args(["eval", "--policy", two.to_str().unwrap(), "--env", "pong"])
+        .args(["--episodes", "1", "--attack-eps", "0"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = average(&two, &[&snap]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("already holds a network"));
 }
 
 /// `train --algo dqn` killed after its first checkpoint and started again with the same command
@@ -468,7 +505,7 @@ fn train_dqn_resumes_bit_exactly_after_a_kill() {
         let mut c = bin();
         c.args(["train", "--algo", "dqn", "--env", "pong", "--steps", "3000"])
             .args(["--checkpoint-every", "1", "--eval-episodes", "1"])
-            .args(["--eval-every", "1000"])
+            .args(["--eval-every", "1000", "--keep-every", "1500"])
             .args([
                 "--dqn",
                 "conv=[]",
@@ -544,6 +581,12 @@ fn train_dqn_resumes_bit_exactly_after_a_kill() {
     assert_eq!(steps, ["1000", "2000"]);
     assert_eq!(evals(&full), evals(&cut));
     assert!(cut.join("policy-best/net.json").is_file());
+    // The snapshot at 1,500 steps (`--keep-every`), made before the checkpoint, is the one of the
+    // run that was never stopped; averaged with the final policy it is a policy `eval` plays.
+    let snap = "snapshots/1500/weights.bin";
+    assert_eq!(read(&full, snap), read(&cut, snap));
+    assert_ne!(read(&full, snap), read(&full, "policy/weights.bin"));
+    averages_the_run(&dir, &full);
     assert!(!cut.join("checkpoint").exists());
     let s: Value = serde_json::from_slice(&read(&cut, "summary.json")).unwrap();
     assert_eq!(s["resumed"], true);

@@ -1,4 +1,5 @@
 //! The `serl-bench` command line (clap): argument definitions and dispatch.
+mod average_cmd;
 mod data_cmd;
 mod describe_cmd;
 mod env_cmd;
@@ -31,6 +32,7 @@ use clap::{Arg, ArgAction, ArgMatches, CommandFactory, FromArgMatches, Parser, S
 ///   serl-bench env trace --env Hopper-v5 --state state.json --actions actions.json
 ///   serl-bench train --algo ppo --env hopper --steps 1000000 --seed 1 --out runs/ppo-hopper
 ///   serl-bench eval --policy runs/ppo-hopper --env hopper --episodes 10
+///   serl-bench average --out runs/pong/policy-swa runs/pong/snapshots/700000 runs/pong
 ///   serl-bench plot --runs runs/ppo-hopper-s1 runs/ppo-hopper-s2 --smooth 10 --out hopper.png
 ///   serl-bench list evolutions
 ///   serl-bench env describe --env hopper --schedule paper --seed 0
@@ -66,6 +68,9 @@ pub enum Command {
     Train(train_cmd::TrainArgs),
     /// Evaluate a saved policy with deterministic actions.
     Eval(train_cmd::EvalArgs),
+    /// The mean of the weights of Q-network policies of one run (SWA's average), e.g. of the
+    /// snapshots `train --keep-every` saved: a policy folder for `eval`.
+    Average(average_cmd::AverageArgs),
     /// A grid of runs (methods × tasks × seeds) from a spec file, N at a time, resumable.
     Sweep(sweep_cmd::SweepArgs),
     /// Table 1 style Markdown table (mean ± std of the normalised score) of finished run folders.
@@ -202,6 +207,7 @@ pub fn run_with(zoo: &serl_zoo::Zoo, cli: Cli) -> anyhow::Result<()> {
         Command::Data(cmd) => data_cmd::run(cmd),
         Command::Train(a) => train_cmd::train(&a),
         Command::Eval(a) => train_cmd::eval(&a),
+        Command::Average(a) => average_cmd::run(&a),
         Command::Plot(a) => plot_cmd::run(a),
         Command::Plugin(cmd) => plugin_cmd::run(cmd),
         Command::List {

@@ -37,6 +37,10 @@ pub struct TrainArgs {
     /// `OUT/evaluations.csv` (step, seconds since start, returns) and the best in `OUT/policy-best/`.
     #[arg(long, value_name = "N")]
     pub eval_every: Option<usize>,
+    /// DQN: save the online Q-network every N agent steps in `OUT/snapshots/STEP/` as well (SB3's
+    /// CheckpointCallback), a policy folder each, for `eval` or `serl-bench average`.
+    #[arg(long, value_name = "N")]
+    pub keep_every: Option<usize>,
     /// DQN: the side of the square grey frame the agent sees (AtariPreprocessing's screen_size),
     /// its height with --screen-width [default: 42; `--dqn-preset small` on Pong: 56 rows × 32
     /// columns when neither --screen nor --screen-width is given].
@@ -127,6 +131,9 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     }
     if a.eval_every.is_some() {
         bail!("--eval-every evaluates DQN runs: it needs --algo dqn or radial-dqn");
+    }
+    if a.keep_every.is_some() {
+        bail!("--keep-every keeps DQN networks: it needs --algo dqn or radial-dqn");
     }
     let Some(backbone) = Pi0Backbone::parse(&a.algo) else {
         let hint = serl_envs::error::closest(&a.algo, ALGOS.iter().copied())

@@ -386,6 +386,9 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     if a.eval_every.is_some() && a.eval_episodes == 0 {
         bail!("--eval-every needs --eval-episodes ≥ 1");
     }
+    if a.keep_every == Some(0) {
+        bail!("--keep-every must be ≥ 1");
+    }
     let id = serl_envs::spec(&a.env.env)?.id;
     let pipe = pipeline(a, id)?;
     let mut env = stack(&a.env, pipe, true)?;
@@ -427,14 +430,26 @@ pub fn train(a: &TrainArgs) -> Result<()> {
         )?),
         None => None,
     };
-    let mut run_eval = |step, p: &DqnPolicy| {
-        evals
-            .as_mut()
-            .map_or(Ok(()), |e: &mut PeriodicEval| e.run(step, p))
+    let (eval_every, keep_every) = (a.eval_every, a.keep_every);
+    let mut run_hooks = |step: usize, p: &DqnPolicy| {
+        if keep_every.is_some_and(|k| step % k == 0) {
+            let mut meta = meta.clone();
+            meta["step"] = serde_json::json!(step);
+            p.save(&a.out.join("snapshots").join(step.to_string()), meta)?;
+        }
+        match evals.as_mut() {
+            Some(e) if eval_every.is_some_and(|k| step % k == 0) => e.run(step, p),
+            _ => Ok(()),
+        }
     };
-    let mut hook = a.eval_every.map(|every| dqn::DqnEval {
+    // One hook at the steps either option asks for.
+    let every = match (eval_every, keep_every) {
+        (Some(e), Some(k)) => Some(gcd(e, k)),
+        (e, k) => e.or(k),
+    };
+    let mut hook = every.map(|every| dqn::DqnEval {
         every,
-        run: &mut run_eval,
+        run: &mut run_hooks,
     });
     let policy = dqn::train_resumable(
         env.as_mut(),
@@ -472,6 +487,10 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     train_checkpoint::remove(&ck)?;
     println!("{summary}");
     Ok(())
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 { a } else { gcd(b, a % b) }
 }
 
 /// The returns of uniformly random actions through the same pipeline and reset seeds as the

@@ -1331,6 +1331,7 @@ fn train_loop(
     let mut rng = ChaCha12Rng::seed_from_u64(cfg.seed);
     let outputs = cfg.quantile_count() * (a + usize::from(cfg.dueling));
     let q = ConvNet::new(shape, &cfg.conv, &cfg.hidden, outputs, rng.random())?;
+    warn_unseen(&q);
     let mut l = Learner::new(q, cfg.update_threads);
     let mut rb = Replay::new(dim, cfg.buffer_size, cfg.per.as_ref());
     let mut ep = Episode {
@@ -1398,6 +1399,20 @@ fn train_loop(
         }
     }
     Ok(policy_of(l.q, a, cfg))
+}
+
+/// Says on stderr when the convolutions never read the frame's last rows or columns
+/// ([`ConvNet::unseen_input`]): the agent cannot see what is drawn there.
+fn warn_unseen(q: &ConvNet) {
+    let (rows, cols) = q.unseen_input();
+    if rows + cols > 0 {
+        let (h, w, _) = q.input;
+        eprintln!(
+            "warning: the convolutions never read the last {rows} of the frame's {h} rows and the \
+             last {cols} of its {w} columns; what is drawn there is invisible to the agent \
+             (choose a frame side n with (n − kernel) divisible by the stride at every layer)"
+        );
+    }
 }
 
 /// Saves the state of the run after `steps` steps into `c`, with the actions taken since the

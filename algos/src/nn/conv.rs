@@ -204,6 +204,24 @@ impl ConvNet {
         self.layers.last().map_or(0, |l| l.out)
     }
 
+    /// How many of the input's last rows and last columns no output depends on: a convolution
+    /// whose stride does not step evenly from its first window to the end of its input
+    /// ((n − k) mod s ≠ 0) never reads its last rows or columns, and what it skips hides the
+    /// input pixels under them. 72 × 26 frames under 16@4s2 → 16@3s2 lose their last 2 columns
+    /// this way (the Pong paddle's, on a crop to columns 16–143); 56 × 32 loses none.
+    pub fn unseen_input(&self) -> (usize, usize) {
+        let geoms: Vec<Geom> = self.layers.iter().filter_map(|l| l.geom).collect();
+        let Some(last) = geoms.last() else {
+            return (0, 0);
+        };
+        // The last index each layer's outputs read, walked back from the last layer's last output.
+        let (mut r, mut c) = (last.oh - 1, last.ow - 1);
+        for g in geoms.iter().rev() {
+            (r, c) = (r * g.s + g.k - 1, c * g.s + g.k - 1);
+        }
+        (self.input.0 - 1 - r, self.input.1 - 1 - c)
+    }
+
     /// Gradients of the same shapes, all zero.
     pub fn zeros_like(&self) -> ConvNet {
         let mut z = self.clone();
@@ -806,6 +824,34 @@ mod tests {
             stride: 2,
         };
         ConvNet::new(input, &[conv(4), conv(3)], &[256], 4, 3).unwrap()
+    }
+
+    /// [`ConvNet::unseen_input`] names exactly the columns and rows whose pixels move no output:
+    /// changing one there leaves Q unchanged, changing the last pixel before them does not.
+    #[test]
+    fn the_unseen_rows_and_columns_are_those_no_output_reads() {
+        let cases = [
+            ((56, 32, 1), (0, 0)),
+            ((72, 26, 1), (0, 2)),
+            ((64, 28, 1), (0, 0)),
+            ((42, 42, 1), (2, 2)),
+        ];
+        for (frame, want) in cases {
+            let net = preset_net(frame);
+            assert_eq!(net.unseen_input(), want, "{frame:?}");
+            let (h, w, _) = frame;
+            let x = vec![0.5f32; h * w];
+            let q0 = net.forward(&x, 1);
+            let moves = |r: usize, c: usize| {
+                let mut y = x.clone();
+                y[r * w + c] = 1.0;
+                net.forward(&y, 1) != q0
+            };
+            let (rows, cols) = want;
+            assert!(moves(h / 2, w - 1 - cols) && moves(h - 1 - rows, w / 2));
+            (w - cols..w).for_each(|c| assert!(!moves(h / 2, c), "column {c} of {frame:?}"));
+            (h - rows..h).for_each(|r| assert!(!moves(r, w / 2), "row {r} of {frame:?}"));
+        }
     }
 
     /// The preset's convolutions computed by [`direct_conv`] (where it applies on this CPU)

@@ -13,7 +13,8 @@
 //!   by Wocar-PPO and RADIAL;
 //! - [`checkpoint`]: save/load of MLP weights, stamped with a format version and the shapes expected;
 //! - [`optim_state`]: save/load of optimiser states (burn records, and the plain-buffer engine's
-//!   Adam, behind a versioned header).
+//!   Adam, behind a versioned header);
+//! - [`weight_average`]: the uniform mean of several networks' weights (SWA's average).
 pub mod checkpoint;
 pub mod conv;
 pub mod dense;
@@ -23,6 +24,7 @@ pub mod ibp;
 pub mod input_grad;
 pub mod mlp;
 pub mod optim_state;
+pub mod weight_average;
 
 pub use checkpoint::{PolicyDir, load_mlp, load_policy_dir, save_mlp, save_policy_dir};
 pub use dense::{Adam, Dense, Tape, clip_grad_norm};
