@@ -331,11 +331,7 @@ fn train_dqn_on_pong_writes_its_run_folder() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(s["final_return"].as_f64().unwrap() >= -21.0);
     // The saved Q-network plays again through `eval`, on the pipeline it was trained with.
-    let o = bin()
-        .args(["eval", "--policy", out.to_str().unwrap(), "--env", "pong"])
-        .args(["--episodes", "1", "--attack-eps", "0"])
-        .output()
-        .unwrap();
+    let o = eval_once(&out, "pong");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let e: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(e["mean_return"].as_f64().unwrap() >= -21.0, "{e}");
@@ -463,6 +459,15 @@ fn train_dqn_on_pong_writes_its_run_folder() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// `serl-bench eval` of the policy at `policy` on `game`: one greedy episode, no attack.
+fn eval_once(policy: &std::path::Path, game: &str) -> std::process::Output {
+    bin()
+        .args(["eval", "--policy", policy.to_str().unwrap(), "--env", game])
+        .args(["--episodes", "1", "--attack-eps", "0"])
+        .output()
+        .unwrap()
+}
+
 /// `serl-bench average` on a run of [`train_dqn_resumes_bit_exactly_after_a_kill`]: one snapshot
 /// is its own mean, the mean of the snapshot and the final policy plays, and an existing network
 /// is not overwritten.
@@ -483,11 +488,7 @@ fn averages_the_run(dir: &std::path::Path, run: &std::path::Path) {
     let o = average(&two, &[&snap, run]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_ne!(w(&two), w(&snap));
-    let o = bin()
-        .args(["eval", "--policy", two.to_str().unwrap(), "--env", "pong"])
-        .args(["--episodes", "1", "--attack-eps", "0"])
-        .output()
-        .unwrap();
+    let o = eval_once(&two, "pong");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = average(&two, &[&snap]);
     assert!(!o.status.success());
@@ -538,13 +539,7 @@ fn train_dqn_resumes_bit_exactly_after_a_kill() {
     child.wait().unwrap();
     assert!(!cut.join("summary.json").exists());
     // The stopped run plays from its checkpoint's Q-network, and says at which step.
-    let eval = |game: &str| {
-        bin()
-            .args(["eval", "--policy", cut.to_str().unwrap(), "--env", game])
-            .args(["--episodes", "1", "--attack-eps", "0"])
-            .output()
-            .unwrap()
-    };
+    let eval = |game: &str| eval_once(&cut, game);
     let o = eval("pong");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let e: Value = serde_json::from_slice(&o.stdout).unwrap();
