@@ -432,13 +432,13 @@ pub fn train(a: &TrainArgs) -> Result<()> {
     };
     let (eval_every, keep_every) = (a.eval_every, a.keep_every);
     let mut run_hooks = |step: usize, p: &DqnPolicy| {
-        if keep_every.is_some_and(|k| step % k == 0) {
+        if keep_every.is_some_and(|k| step.is_multiple_of(k)) {
             let mut meta = meta.clone();
             meta["step"] = serde_json::json!(step);
             p.save(&a.out.join("snapshots").join(step.to_string()), meta)?;
         }
         match evals.as_mut() {
-            Some(e) if eval_every.is_some_and(|k| step % k == 0) => e.run(step, p),
+            Some(e) if eval_every.is_some_and(|k| step.is_multiple_of(k)) => e.run(step, p),
             _ => Ok(()),
         }
     };
