@@ -130,6 +130,11 @@ pub struct DqnConfig {
     pub quantiles: Option<QuantileConfig>,
     /// Prioritized replay ([`super::prioritized_replay`]; None: uniform draws).
     pub per: Option<PerConfig>,
+    /// Adam's ε (None: burn's 1e-5, [`dense::Adam`]). Dopamine's Rainbow and data-efficient
+    /// Rainbow use 1.5e-4 (0.01 / 32, with a rate of 6.25e-5 and 1e-4). Left out of the JSON
+    /// when unset, as `munchausen`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adam_eps: Option<f32>,
     /// Threads of an update: the minibatch is cut into this many shards, each passed forward
     /// and back on its own thread, their gradients added in shard order. The numbers depend on
     /// it (the sums' order), not on the threads' timing; 1 is the one-thread update.
@@ -176,6 +181,7 @@ impl Default for DqnConfig {
             munchausen: None,
             quantiles: None,
             per: None,
+            adam_eps: None,
             update_threads: 1,
             seed: 0,
         }
@@ -566,6 +572,7 @@ impl DqnConfig {
         let all = DqnConfig {
             munchausen: Some(MunchausenConfig::default()),
             quantiles: Some(QuantileConfig::default()),
+            adam_eps: Some(self.adam_eps.unwrap_or(1e-5)),
             ..self.clone()
         };
         match serde_json::to_value(all) {
@@ -609,6 +616,12 @@ impl DqnConfig {
                 "DQN: learning_rate, learning_rate_end and learning_rate_final must be positive, \
                  got {}, {:?} and {:?}",
                 self.learning_rate, self.learning_rate_end, self.learning_rate_final
+            )));
+        }
+        if self.adam_eps.is_some_and(|e| !(e.is_finite() && e > 0.0)) {
+            return Err(AlgoError::Invalid(format!(
+                "DQN: adam_eps must be positive, got {:?}",
+                self.adam_eps
             )));
         }
         if self.learning_rate_final.is_some()
@@ -1333,6 +1346,9 @@ fn train_loop(
     let q = ConvNet::new(shape, &cfg.conv, &cfg.hidden, outputs, rng.random())?;
     warn_unseen(&q);
     let mut l = Learner::new(q, cfg.update_threads);
+    if let Some(e) = cfg.adam_eps {
+        l.adam.epsilon = e;
+    }
     let mut rb = Replay::new(dim, cfg.buffer_size, cfg.per.as_ref());
     let mut ep = Episode {
         obs: env.reset(Some(cfg.seed))?.0,
@@ -1925,6 +1941,38 @@ mod tests {
             ..cfg
         };
         assert!(cold.validate().is_err());
+    }
+
+    /// `adam_eps` reaches the optimiser (another ε, other weights; burn's 1e-5 given explicitly,
+    /// the same weights as unset), stays out of the JSON while unset, and is refused unless
+    /// positive.
+    #[test]
+    fn adam_eps_sets_the_optimisers_epsilon_and_is_checked() {
+        let run = |adam_eps| {
+            let cfg = DqnConfig {
+                adam_eps,
+                ..bandit_config(400)
+            };
+            let p = train(&mut Lights::new(), &cfg, &mut |_| {}).unwrap();
+            p.net.params().flatten().copied().collect::<Vec<f32>>()
+        };
+        let unset = run(None);
+        assert_eq!(unset, run(Some(1e-5)));
+        assert_ne!(unset, run(Some(1.5e-4)));
+        let json = serde_json::to_string(&DqnConfig::default()).unwrap();
+        assert!(!json.contains("adam_eps"), "{json}");
+        assert!(
+            DqnConfig::default()
+                .keys()
+                .contains(&"adam_eps".to_string())
+        );
+        for bad in [0.0, -1e-4, f32::NAN, f32::INFINITY] {
+            let c = DqnConfig {
+                adam_eps: Some(bad),
+                ..DqnConfig::default()
+            };
+            assert!(c.validate().is_err(), "adam_eps = {bad}");
+        }
     }
 
     /// QR-DQN (dueling, double, N = 8) learns the bandit; its policy keeps its quantiles through
