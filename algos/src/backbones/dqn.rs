@@ -572,7 +572,7 @@ impl DqnConfig {
         let all = DqnConfig {
             munchausen: Some(MunchausenConfig::default()),
             quantiles: Some(QuantileConfig::default()),
-            adam_eps: Some(self.adam_eps.unwrap_or(1e-5)),
+            adam_eps: Some(self.adam_eps.unwrap_or(dense::ADAM_EPSILON)),
             ..self.clone()
         };
         match serde_json::to_value(all) {

@@ -5,7 +5,7 @@
     /tmp/venv/bin/python docs/results/dqn/scripts/pong-points.py /tmp/frames
 finds the ball and the agent's paddle by their colours (envs/src/arcade/pong.rs) in every frame. A point ends
 when the ball leaves the court; it was lost when the ball was last seen on the agent's side. For a lost point it
-prints, at the first frame where the ball is at the paddle's face (x ≥ 136), how far the ball's rows were from
+prints, at the first frame of the ball's last approach where it is at the paddle's face (x ≥ 136), how far the ball's rows were from
 the paddle's rows (0 = they touched, the ball passed the corner) and on which side."""
 import glob
 import sys
