@@ -369,13 +369,13 @@ impl Activation {
     }
 }
 
-/// Adam (Kingma & Ba 2015) in burn's form, so that moving a loop off burn keeps its optimiser:
-/// m ← β₁m + (1 − β₁)g, v ← β₂v + (1 − β₂)g², θ ← θ − lr · m·c / (√v + ε·√(1 − β₂ᵗ)) with
-/// c = √(1 − β₂ᵗ) / (1 − β₁ᵗ); burn's defaults β₁ = 0.9, β₂ = 0.999, ε = 1e-5 (PyTorch's ε is
-/// 1e-8; burn's is kept, as the burn-side loops used it).
 /// burn's Adam ε, the default of every [`Adam`] here.
 pub const ADAM_EPSILON: f32 = 1e-5;
 
+/// Adam (Kingma & Ba 2015) in burn's form, so that moving a loop off burn keeps its optimiser:
+/// m ← β₁m + (1 − β₁)g, v ← β₂v + (1 − β₂)g², θ ← θ − lr · m·c / (√v + ε·√(1 − β₂ᵗ)) with
+/// c = √(1 − β₂ᵗ) / (1 − β₁ᵗ); burn's defaults β₁ = 0.9, β₂ = 0.999, ε = [`ADAM_EPSILON`]
+/// (PyTorch's ε is 1e-8; burn's is kept, as the burn-side loops used it).
 #[derive(Clone, Debug)]
 pub struct Adam {
     pub beta_1: f32,
